@@ -1,0 +1,199 @@
+//! The model data the design methods consume, derived from the same parameters as the
+//! simulated dynamics (ARCHITECTURE.md §3.1).
+//!
+//! The book's general form (chapters 3–10) is
+//! `ẋ = (A + ΔA)x + Bu + F f + g(x) + D d`, `y = Cx + F_s f_s + D_2 d`, with the
+//! norm-bounded uncertainty `ΔA = M 𝓕(t) N`, `𝓕ᵀ𝓕 ⪯ I`, and a Lipschitz `g` with `g(0) = 0`.
+//! A [`DesignModel`] carries exactly these matrices, in the book's names, plus the map from
+//! its x, u and y to the plant's own signals (a design may use a subset of the plant's
+//! states, e.g. the helicopter's elevation/pitch subsystem without travel).
+#![allow(non_snake_case)]
+
+use nalgebra::DMatrix;
+use serde::Serialize;
+use std::fmt;
+use std::sync::Arc;
+
+/// A Lipschitz nonlinearity `g(x)` of the design model, with its constant L_f.
+#[derive(Clone)]
+pub struct Lipschitz {
+    /// Human-readable form, e.g. `g3(x) = −(m_h g L_a / J_ε) sin x1`.
+    pub description: String,
+    /// `‖g(x1) − g(x2)‖ ≤ constant · ‖x1 − x2‖`.
+    pub constant: f64,
+    /// Evaluates `g(x)` into `out` (both of the design model's state dimension).
+    pub function: Arc<dyn Fn(&[f64], &mut [f64]) + Send + Sync>,
+}
+
+impl fmt::Debug for Lipschitz {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("Lipschitz")
+            .field("description", &self.description)
+            .field("constant", &self.constant)
+            .finish()
+    }
+}
+
+impl Serialize for Lipschitz {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        use serde::ser::SerializeStruct;
+        let mut st = s.serialize_struct("Lipschitz", 2)?;
+        st.serialize_field("description", &self.description)?;
+        st.serialize_field("constant", &self.constant)?;
+        st.end()
+    }
+}
+
+/// Linear (or Lipschitz-nonlinear) design model in the book's notation.
+#[derive(Clone, Debug, Serialize)]
+pub struct DesignModel {
+    /// n × n.
+    pub A: DMatrix<f64>,
+    /// n × m.
+    pub B: DMatrix<f64>,
+    /// p × n.
+    pub C: DMatrix<f64>,
+    /// n × l, disturbance distribution.
+    pub D: DMatrix<f64>,
+    /// p × l, disturbance in the output (chapter 7's D₂); zero when absent.
+    pub D2: DMatrix<f64>,
+    /// n × q, actuator fault distribution.
+    pub F: DMatrix<f64>,
+    /// p × q₁, sensor fault distribution (zero columns when the plant has none).
+    pub Fs: DMatrix<f64>,
+    /// n × r_M, left factor of ΔA (none for a plant without modelled uncertainty).
+    pub M: Option<DMatrix<f64>>,
+    /// r_N × n, right factor of ΔA.
+    pub N: Option<DMatrix<f64>>,
+    /// g(x), if the model is Lipschitz nonlinear.
+    pub nonlinearity: Option<Lipschitz>,
+    /// For each design state, the index of the plant state it is.
+    pub state_map: Vec<usize>,
+    /// For each design input, the index of the plant input it is.
+    pub input_map: Vec<usize>,
+    /// For each design output, the index of the plant output it is.
+    pub output_map: Vec<usize>,
+    /// Names of the actuator faults f (columns of F).
+    pub fault_names: Vec<String>,
+    /// Names of the sensor faults f_s (columns of F_s).
+    pub sensor_fault_names: Vec<String>,
+    /// Operating point of the plant input that the design's u is measured from
+    /// (u_plant = u0 + u); zero for the book's models.
+    pub input_offset: Vec<f64>,
+    /// What the reader should know (reconstructions, book errors).
+    pub notes: String,
+}
+
+impl DesignModel {
+    /// State dimension n.
+    pub fn n(&self) -> usize {
+        self.A.nrows()
+    }
+    /// Input dimension m.
+    pub fn m(&self) -> usize {
+        self.B.ncols()
+    }
+    /// Output dimension p.
+    pub fn p(&self) -> usize {
+        self.C.nrows()
+    }
+    /// Number of actuator faults q.
+    pub fn q(&self) -> usize {
+        self.F.ncols()
+    }
+    /// Number of sensor faults q₁.
+    pub fn q1(&self) -> usize {
+        self.Fs.ncols()
+    }
+    /// Disturbance dimension l.
+    pub fn l(&self) -> usize {
+        self.D.ncols()
+    }
+
+    /// Check that every matrix has consistent dimensions and finite entries.
+    pub fn validate(&self) -> Result<(), String> {
+        let (n, m, p) = (self.n(), self.m(), self.p());
+        let check = |name: &str,
+                     mat: &DMatrix<f64>,
+                     rows: usize,
+                     cols: Option<usize>|
+         -> Result<(), String> {
+            if mat.nrows() != rows || cols.is_some_and(|c| c != mat.ncols()) {
+                return Err(format!(
+                    "{name} is {}×{} but must be {rows}×{}",
+                    mat.nrows(),
+                    mat.ncols(),
+                    cols.map(|c| c.to_string()).unwrap_or_else(|| "k".into())
+                ));
+            }
+            if let Some(v) = mat.iter().find(|v| !v.is_finite()) {
+                return Err(format!("{name} has a non-finite entry {v}"));
+            }
+            Ok(())
+        };
+        if self.A.ncols() != n {
+            return Err(format!("A must be square, got {}×{}", n, self.A.ncols()));
+        }
+        check("A", &self.A, n, Some(n))?;
+        check("B", &self.B, n, Some(m))?;
+        check("C", &self.C, p, Some(n))?;
+        check("D", &self.D, n, None)?;
+        check("D2", &self.D2, p, Some(self.l()))?;
+        check("F", &self.F, n, None)?;
+        check("Fs", &self.Fs, p, None)?;
+        match (&self.M, &self.N) {
+            (Some(M), Some(N)) => {
+                check("M", M, n, None)?;
+                check("N", N, N.nrows(), Some(n))?;
+            }
+            (None, None) => {}
+            _ => return Err("M and N must be given together".into()),
+        }
+        if self.state_map.len() != n || self.input_map.len() != m || self.output_map.len() != p {
+            return Err("state/input/output maps do not match the matrix dimensions".into());
+        }
+        if self.fault_names.len() != self.q() || self.sensor_fault_names.len() != self.q1() {
+            return Err("fault names do not match the columns of F / Fs".into());
+        }
+        if self.input_offset.len() != m {
+            return Err("input_offset must have one entry per input".into());
+        }
+        Ok(())
+    }
+
+    /// A model with no disturbance, fault or uncertainty data yet.
+    pub fn linear(A: DMatrix<f64>, B: DMatrix<f64>, C: DMatrix<f64>) -> DesignModel {
+        let (n, m, p) = (A.nrows(), B.ncols(), C.nrows());
+        DesignModel {
+            D: DMatrix::zeros(n, 0),
+            D2: DMatrix::zeros(p, 0),
+            F: DMatrix::zeros(n, 0),
+            Fs: DMatrix::zeros(p, 0),
+            M: None,
+            N: None,
+            nonlinearity: None,
+            state_map: (0..n).collect(),
+            input_map: (0..m).collect(),
+            output_map: (0..p).collect(),
+            fault_names: vec![],
+            sensor_fault_names: vec![],
+            input_offset: vec![0.0; m],
+            notes: String::new(),
+            A,
+            B,
+            C,
+        }
+    }
+}
+
+/// Build a matrix from rows (test and model-data convenience).
+pub fn mat(rows: &[&[f64]]) -> DMatrix<f64> {
+    let r = rows.len();
+    let c = rows.first().map(|x| x.len()).unwrap_or(0);
+    DMatrix::from_fn(r, c, |i, j| rows[i][j])
+}
+
+/// A column vector as an n × 1 matrix.
+pub fn col(v: &[f64]) -> DMatrix<f64> {
+    DMatrix::from_column_slice(v.len(), 1, v)
+}

@@ -1,0 +1,570 @@
+//! A linear plant in the book's general form, built from matrices: the book's tutorial
+//! plants (see [`super::book`]) and plants a user brings in a TOML file.
+//!
+//! ```text
+//! ẋ = (A + δ(t)·ΔA_dir) x + B u + D d + F f_a
+//! y = C x + D₂ d + F_s f_s
+//! ```
+//! `δ` is the parameter `delta` (0 by default; a scenario makes it constant or
+//! time-varying), so one direction matrix `ΔA_dir` realises the book's uncertainty cases
+//! (e.g. ΔA = 0.018 A for the motivating example, ΔA = 0.05 sin(0.1πt) A_p for the
+//! aircraft). The design-side uncertainty bound `ΔA = M 𝓕(t) N` is separate data (M, N).
+#![allow(non_snake_case)]
+
+use crate::design::DesignModel;
+use crate::plant::Plant;
+use crate::shape::ShapeSpec;
+use crate::spec::{FaultChannelKind, FaultChannelSpec, ParamSpec, PlantSpec, SignalSpec};
+use nalgebra::DMatrix;
+use serde::Deserialize;
+
+/// Matrices of a linear plant (rows as nested arrays in TOML).
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MatricesSpec {
+    /// n × n.
+    pub A: Vec<Vec<f64>>,
+    /// n × m.
+    pub B: Vec<Vec<f64>>,
+    /// p × n.
+    pub C: Vec<Vec<f64>>,
+    /// n × l disturbance distribution.
+    #[serde(default)]
+    pub D: Option<Vec<Vec<f64>>>,
+    /// p × l disturbance in the output.
+    #[serde(default)]
+    pub D2: Option<Vec<Vec<f64>>>,
+    /// n × q actuator-fault distribution.
+    #[serde(default)]
+    pub F: Option<Vec<Vec<f64>>>,
+    /// p × q₁ sensor-fault distribution.
+    #[serde(default)]
+    pub Fs: Option<Vec<Vec<f64>>>,
+    /// Uncertainty factor M (n × r).
+    #[serde(default)]
+    pub M: Option<Vec<Vec<f64>>>,
+    /// Uncertainty factor N (r × n).
+    #[serde(default)]
+    pub N: Option<Vec<Vec<f64>>>,
+    /// ΔA direction: the simulated ΔA is `delta · uncertainty_direction`.
+    #[serde(default)]
+    pub uncertainty_direction: Option<Vec<Vec<f64>>>,
+}
+
+/// A signal in a plant file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SignalFileSpec {
+    /// Name.
+    pub name: String,
+    /// Unit.
+    #[serde(default)]
+    pub unit: String,
+    /// Description.
+    #[serde(default)]
+    pub description: String,
+    /// Lower limit.
+    #[serde(default)]
+    pub min: Option<f64>,
+    /// Upper limit.
+    #[serde(default)]
+    pub max: Option<f64>,
+    /// Default noise standard deviation (outputs).
+    #[serde(default)]
+    pub noise_std: f64,
+    /// Default signal (disturbances).
+    #[serde(default)]
+    pub default: Option<ShapeSpec>,
+}
+
+/// A fault channel in a plant file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultChannelFileSpec {
+    /// Name.
+    pub name: String,
+    /// Unit.
+    #[serde(default)]
+    pub unit: String,
+    /// Description.
+    #[serde(default)]
+    pub description: String,
+}
+
+/// A whole linear plant file.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LinearPlantFile {
+    /// Plant name.
+    pub name: String,
+    /// Description.
+    #[serde(default)]
+    pub description: String,
+    /// Where the model comes from.
+    #[serde(default)]
+    pub source: String,
+    /// Control period in seconds.
+    #[serde(default = "default_dt")]
+    pub sample_time_s: f64,
+    /// The matrices.
+    pub matrices: MatricesSpec,
+    /// State names (default x1, x2, ...).
+    #[serde(default)]
+    pub states: Vec<SignalFileSpec>,
+    /// Input names (default u1, ...).
+    #[serde(default)]
+    pub inputs: Vec<SignalFileSpec>,
+    /// Output names (default y1, ...).
+    #[serde(default)]
+    pub outputs: Vec<SignalFileSpec>,
+    /// Disturbance channel names (default d1, ...).
+    #[serde(default)]
+    pub disturbances: Vec<SignalFileSpec>,
+    /// Actuator fault channel names (columns of F; default fa1, ...).
+    #[serde(default)]
+    pub actuator_faults: Vec<FaultChannelFileSpec>,
+    /// Sensor fault channel names (columns of Fs; default fs1, ...).
+    #[serde(default)]
+    pub sensor_faults: Vec<FaultChannelFileSpec>,
+}
+
+fn default_dt() -> f64 {
+    0.001
+}
+
+/// A matrix with a name, for messages.
+fn to_matrix(name: &str, rows: &[Vec<f64>]) -> Result<DMatrix<f64>, (String, String)> {
+    let r = rows.len();
+    let c = rows.first().map(|x| x.len()).unwrap_or(0);
+    for (i, row) in rows.iter().enumerate() {
+        if row.len() != c {
+            return Err((
+                format!("matrices.{name}[{i}]"),
+                format!("row has {} entries but row 0 has {c}", row.len()),
+            ));
+        }
+        for (j, v) in row.iter().enumerate() {
+            if !v.is_finite() {
+                return Err((
+                    format!("matrices.{name}[{i}][{j}]"),
+                    format!("must be finite, got {v}"),
+                ));
+            }
+        }
+    }
+    Ok(DMatrix::from_fn(r, c, |i, j| rows[i][j]))
+}
+
+/// A validated linear plant description.
+#[derive(Clone, Debug, PartialEq)]
+pub struct LinearData {
+    /// Interface.
+    pub spec: PlantSpec,
+    /// n × n.
+    pub A: DMatrix<f64>,
+    /// n × m.
+    pub B: DMatrix<f64>,
+    /// p × n.
+    pub C: DMatrix<f64>,
+    /// n × l.
+    pub D: DMatrix<f64>,
+    /// p × l.
+    pub D2: DMatrix<f64>,
+    /// n × q.
+    pub F: DMatrix<f64>,
+    /// p × q₁.
+    pub Fs: DMatrix<f64>,
+    /// Uncertainty factor M.
+    pub M: Option<DMatrix<f64>>,
+    /// Uncertainty factor N.
+    pub N: Option<DMatrix<f64>>,
+    /// ΔA direction for simulation.
+    pub direction: DMatrix<f64>,
+    /// Notes for the design model.
+    pub notes: String,
+}
+
+impl LinearPlantFile {
+    /// Validate into plant data; errors are `(key path, message)`.
+    pub fn validate(&self) -> Result<LinearData, (String, String)> {
+        let m = &self.matrices;
+        let A = to_matrix("A", &m.A)?;
+        let n = A.nrows();
+        if n == 0 {
+            return Err(("matrices.A".into(), "must have at least one row".into()));
+        }
+        if A.ncols() != n {
+            return Err((
+                "matrices.A".into(),
+                format!("must be square, got {}×{}", n, A.ncols()),
+            ));
+        }
+        let B = to_matrix("B", &m.B)?;
+        if B.nrows() != n {
+            return Err((
+                "matrices.B".into(),
+                format!("has {} rows but A has {n}", B.nrows()),
+            ));
+        }
+        let C = to_matrix("C", &m.C)?;
+        if C.ncols() != n {
+            return Err((
+                "matrices.C".into(),
+                format!("has {} columns but A has {n}", C.ncols()),
+            ));
+        }
+        let p = C.nrows();
+        let opt = |name: &str, v: &Option<Vec<Vec<f64>>>, rows: usize, cols: Option<usize>| {
+            let mat = match v {
+                Some(r) => to_matrix(name, r)?,
+                None => DMatrix::zeros(rows, cols.unwrap_or(0)),
+            };
+            if mat.nrows() != rows && !(v.is_none()) {
+                return Err((
+                    format!("matrices.{name}"),
+                    format!("has {} rows but must have {rows}", mat.nrows()),
+                ));
+            }
+            if let Some(c) = cols {
+                if mat.ncols() != c && v.is_some() {
+                    return Err((
+                        format!("matrices.{name}"),
+                        format!("has {} columns but must have {c}", mat.ncols()),
+                    ));
+                }
+            }
+            Ok(mat)
+        };
+        let D = opt("D", &m.D, n, None)?;
+        let l = D.ncols();
+        let D2 = opt("D2", &m.D2, p, Some(l))?;
+        let F = opt("F", &m.F, n, None)?;
+        let Fs = opt("Fs", &m.Fs, p, None)?;
+        let direction = opt(
+            "uncertainty_direction",
+            &m.uncertainty_direction,
+            n,
+            Some(n),
+        )?;
+        let (M, N) = match (&m.M, &m.N) {
+            (Some(mm), Some(nn)) => {
+                let M = to_matrix("M", mm)?;
+                let N = to_matrix("N", nn)?;
+                if M.nrows() != n {
+                    return Err((
+                        "matrices.M".into(),
+                        format!("has {} rows but must have {n}", M.nrows()),
+                    ));
+                }
+                if N.ncols() != n {
+                    return Err((
+                        "matrices.N".into(),
+                        format!("has {} columns but must have {n}", N.ncols()),
+                    ));
+                }
+                (Some(M), Some(N))
+            }
+            (None, None) => (None, None),
+            (Some(_), None) => {
+                return Err((
+                    "matrices.N".into(),
+                    "M is given, so N must be given too".into(),
+                ))
+            }
+            (None, Some(_)) => {
+                return Err((
+                    "matrices.M".into(),
+                    "N is given, so M must be given too".into(),
+                ))
+            }
+        };
+        if !(self.sample_time_s.is_finite() && self.sample_time_s > 0.0) {
+            return Err((
+                "sample_time_s".into(),
+                format!("must be positive, got {}", self.sample_time_s),
+            ));
+        }
+        let signals = |key: &str, list: &[SignalFileSpec], count: usize, prefix: &str| {
+            if list.is_empty() {
+                return Ok((1..=count)
+                    .map(|i| SignalSpec::new(&format!("{prefix}{i}"), "", ""))
+                    .collect());
+            }
+            if list.len() != count {
+                return Err((
+                    key.to_string(),
+                    format!("lists {} signals but the matrices have {count}", list.len()),
+                ));
+            }
+            let mut out: Vec<SignalSpec> = Vec::with_capacity(count);
+            for (i, s) in list.iter().enumerate() {
+                if out.iter().any(|o| o.name == s.name) {
+                    return Err((
+                        format!("{key}[{i}].name"),
+                        format!("duplicate name `{}`", s.name),
+                    ));
+                }
+                if let (Some(lo), Some(hi)) = (s.min, s.max) {
+                    if lo > hi {
+                        return Err((
+                            format!("{key}[{i}].min"),
+                            format!("min {lo} is greater than max {hi}"),
+                        ));
+                    }
+                }
+                out.push(SignalSpec {
+                    name: s.name.clone(),
+                    unit: s.unit.clone(),
+                    description: s.description.clone(),
+                    min: s.min,
+                    max: s.max,
+                    noise_std: s.noise_std,
+                    default: s.default.clone(),
+                });
+            }
+            Ok(out)
+        };
+        let channels =
+            |key: &str, list: &[FaultChannelFileSpec], count: usize, prefix: &str, kind| {
+                if list.is_empty() {
+                    return Ok((1..=count)
+                        .map(|i| FaultChannelSpec {
+                            name: if count == 1 {
+                                prefix.to_string()
+                            } else {
+                                format!("{prefix}{i}")
+                            },
+                            kind,
+                            unit: String::new(),
+                            description: String::new(),
+                        })
+                        .collect::<Vec<_>>());
+                }
+                if list.len() != count {
+                    return Err((
+                        key.to_string(),
+                        format!(
+                            "lists {} channels but the matrix has {count} columns",
+                            list.len()
+                        ),
+                    ));
+                }
+                Ok(list
+                    .iter()
+                    .map(|c| FaultChannelSpec {
+                        name: c.name.clone(),
+                        kind,
+                        unit: c.unit.clone(),
+                        description: c.description.clone(),
+                    })
+                    .collect())
+            };
+        let mut fault_channels = channels(
+            "actuator_faults",
+            &self.actuator_faults,
+            F.ncols(),
+            "fa",
+            FaultChannelKind::Actuator,
+        )?;
+        fault_channels.extend(channels(
+            "sensor_faults",
+            &self.sensor_faults,
+            Fs.ncols(),
+            "fs",
+            FaultChannelKind::Sensor,
+        )?);
+        let spec = PlantSpec {
+            name: self.name.clone(),
+            description: self.description.clone(),
+            source: self.source.clone(),
+            states: signals("states", &self.states, n, "x")?,
+            inputs: signals("inputs", &self.inputs, B.ncols(), "u")?,
+            outputs: signals("outputs", &self.outputs, p, "y")?,
+            disturbances: signals("disturbances", &self.disturbances, l, "d")?,
+            parameters: vec![ParamSpec::free(
+                "delta",
+                "",
+                0.0,
+                "uncertainty realisation: the simulated ΔA is delta · uncertainty_direction",
+            )],
+            fault_channels,
+            sample_time_s: self.sample_time_s,
+        };
+        Ok(LinearData {
+            spec,
+            A,
+            B,
+            C,
+            D,
+            D2,
+            F,
+            Fs,
+            M,
+            N,
+            direction,
+            notes: String::new(),
+        })
+    }
+}
+
+/// Rebuilds the matrices when a physical parameter changes (for parametric book plants).
+pub type Rebuild = fn(&[f64], &mut LinearData);
+
+/// A linear plant ready to simulate.
+#[derive(Clone, Debug)]
+pub struct LinearPlant {
+    data: LinearData,
+    params: Vec<f64>,
+    rebuild: Option<Rebuild>,
+    // Row-major copies for the hot path.
+    a: Vec<f64>,
+    b: Vec<f64>,
+    c: Vec<f64>,
+    d: Vec<f64>,
+    d2: Vec<f64>,
+    f: Vec<f64>,
+    fs: Vec<f64>,
+    dir: Vec<f64>,
+}
+
+fn row_major(m: &DMatrix<f64>) -> Vec<f64> {
+    let mut v = Vec::with_capacity(m.len());
+    for i in 0..m.nrows() {
+        for j in 0..m.ncols() {
+            v.push(m[(i, j)]);
+        }
+    }
+    v
+}
+
+#[inline]
+fn mat_vec_add(rows: usize, cols: usize, m: &[f64], x: &[f64], scale: f64, out: &mut [f64]) {
+    if cols == 0 {
+        return;
+    }
+    for i in 0..rows {
+        let r = &m[i * cols..(i + 1) * cols];
+        let mut s = 0.0;
+        for j in 0..cols {
+            s += r[j] * x[j];
+        }
+        out[i] += scale * s;
+    }
+}
+
+impl LinearPlant {
+    /// A plant from validated data; `delta` is parameter 0.
+    pub fn new(data: LinearData) -> Self {
+        let params = data.spec.parameters.iter().map(|p| p.nominal).collect();
+        Self::with_rebuild(data, params, None)
+    }
+
+    /// A parametric plant: `rebuild` recomputes the matrices from the parameter vector
+    /// (parameter 0 is always `delta`).
+    pub fn with_rebuild(data: LinearData, params: Vec<f64>, rebuild: Option<Rebuild>) -> Self {
+        let mut p = LinearPlant {
+            data,
+            params,
+            rebuild,
+            a: vec![],
+            b: vec![],
+            c: vec![],
+            d: vec![],
+            d2: vec![],
+            f: vec![],
+            fs: vec![],
+            dir: vec![],
+        };
+        p.refresh();
+        p
+    }
+
+    fn refresh(&mut self) {
+        if let Some(r) = self.rebuild {
+            r(&self.params, &mut self.data);
+        }
+        self.a = row_major(&self.data.A);
+        self.b = row_major(&self.data.B);
+        self.c = row_major(&self.data.C);
+        self.d = row_major(&self.data.D);
+        self.d2 = row_major(&self.data.D2);
+        self.f = row_major(&self.data.F);
+        self.fs = row_major(&self.data.Fs);
+        self.dir = row_major(&self.data.direction);
+    }
+
+    /// The plant's data (matrices as currently parameterised).
+    pub fn data(&self) -> &LinearData {
+        &self.data
+    }
+}
+
+impl Plant for LinearPlant {
+    fn spec(&self) -> &PlantSpec {
+        &self.data.spec
+    }
+
+    fn parameters(&self) -> &[f64] {
+        &self.params
+    }
+
+    fn set_parameter(&mut self, index: usize, value: f64) {
+        self.params[index] = value;
+        if index != 0 {
+            self.refresh();
+        }
+    }
+
+    #[inline]
+    fn derivative(&self, _t: f64, x: &[f64], u: &[f64], d: &[f64], fa: &[f64], dx: &mut [f64]) {
+        let n = x.len();
+        dx[..n].fill(0.0);
+        mat_vec_add(n, n, &self.a, x, 1.0, dx);
+        let delta = self.params[0];
+        if delta != 0.0 {
+            mat_vec_add(n, n, &self.dir, x, delta, dx);
+        }
+        mat_vec_add(n, u.len(), &self.b, u, 1.0, dx);
+        mat_vec_add(n, d.len(), &self.d, d, 1.0, dx);
+        mat_vec_add(n, self.data.F.ncols(), &self.f, fa, 1.0, dx);
+    }
+
+    #[inline]
+    fn measure(&self, _t: f64, x: &[f64], _u: &[f64], d: &[f64], fs: &[f64], y: &mut [f64]) {
+        let p = self.data.C.nrows();
+        y[..p].fill(0.0);
+        mat_vec_add(p, x.len(), &self.c, x, 1.0, y);
+        mat_vec_add(p, d.len(), &self.d2, d, 1.0, y);
+        mat_vec_add(p, self.data.Fs.ncols(), &self.fs, fs, 1.0, y);
+    }
+
+    fn design_model(&self) -> DesignModel {
+        let d = &self.data;
+        let mut dm = DesignModel::linear(d.A.clone(), d.B.clone(), d.C.clone());
+        dm.D = d.D.clone();
+        dm.D2 = d.D2.clone();
+        dm.F = d.F.clone();
+        dm.Fs = d.Fs.clone();
+        dm.M = d.M.clone();
+        dm.N = d.N.clone();
+        let spec = &d.spec;
+        dm.fault_names = spec
+            .fault_channels
+            .iter()
+            .filter(|c| c.kind == FaultChannelKind::Actuator)
+            .map(|c| c.name.clone())
+            .collect();
+        dm.sensor_fault_names = spec
+            .fault_channels
+            .iter()
+            .filter(|c| c.kind == FaultChannelKind::Sensor)
+            .map(|c| c.name.clone())
+            .collect();
+        dm.notes = d.notes.clone();
+        dm
+    }
+
+    fn clone_box(&self) -> Box<dyn Plant> {
+        Box::new(self.clone())
+    }
+}
