@@ -14,6 +14,9 @@ use serde::Serialize;
 use std::fmt;
 use std::sync::Arc;
 
+/// `g(x)` evaluated into an output buffer.
+pub type VectorFn = Arc<dyn Fn(&[f64], &mut [f64]) + Send + Sync>;
+
 /// A Lipschitz nonlinearity `g(x)` of the design model, with its constant L_f.
 #[derive(Clone)]
 pub struct Lipschitz {
@@ -22,7 +25,7 @@ pub struct Lipschitz {
     /// `‖g(x1) − g(x2)‖ ≤ constant · ‖x1 − x2‖`.
     pub constant: f64,
     /// Evaluates `g(x)` into `out` (both of the design model's state dimension).
-    pub function: Arc<dyn Fn(&[f64], &mut [f64]) + Send + Sync>,
+    pub function: VectorFn,
 }
 
 impl fmt::Debug for Lipschitz {

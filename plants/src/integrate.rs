@@ -24,6 +24,8 @@ pub struct Rk4 {
     f0: Vec<f64>,
     fm: Vec<f64>,
     f1: Vec<f64>,
+    /// Time of the last end-point evaluation (`d1`, `f1`), reused as the next start point.
+    last_t: Option<f64>,
 }
 
 impl Rk4 {
@@ -41,11 +43,31 @@ impl Rk4 {
             f0: vec![0.0; c],
             fm: vec![0.0; c],
             f1: vec![0.0; c],
+            last_t: None,
         }
     }
 
+    /// If the last step ended at `t`, copy its disturbance values there into `d` and
+    /// return true (saves re-evaluating the signals for the measurement at `t`).
+    pub fn endpoint_at(&self, t: f64, d: &mut [f64]) -> bool {
+        match self.last_t {
+            Some(lt) if (lt - t).abs() <= 1e-12 * t.abs().max(1.0) => {
+                d.copy_from_slice(&self.d1);
+                true
+            }
+            _ => false,
+        }
+    }
+
+    /// Forget the cached end-point evaluation (call when the exogenous signals change).
+    pub fn invalidate(&mut self) {
+        self.last_t = None;
+    }
+
     /// Advance `x` from `t` by `h` with the input `u` held. `exo(t, d, fa)` writes the
-    /// disturbance and actuator-fault-channel values at time `t`.
+    /// disturbance and actuator-fault-channel values at time `t`; it must be a pure
+    /// function of `t`, because the end point of one step is reused as the start of the
+    /// next (one evaluation in three saved on consecutive steps).
     #[inline]
     pub fn step<P, E>(&mut self, plant: &P, t: f64, h: f64, x: &mut [f64], u: &[f64], exo: &mut E)
     where
@@ -53,9 +75,18 @@ impl Rk4 {
         E: FnMut(f64, &mut [f64], &mut [f64]),
     {
         let n = x.len();
-        exo(t, &mut self.d0, &mut self.f0);
+        if self
+            .last_t
+            .is_some_and(|lt| (lt - t).abs() <= 1e-12 * t.abs().max(1.0))
+        {
+            std::mem::swap(&mut self.d0, &mut self.d1);
+            std::mem::swap(&mut self.f0, &mut self.f1);
+        } else {
+            exo(t, &mut self.d0, &mut self.f0);
+        }
         exo(t + 0.5 * h, &mut self.dm, &mut self.fm);
         exo(t + h, &mut self.d1, &mut self.f1);
+        self.last_t = Some(t + h);
         plant.derivative(t, x, u, &self.d0, &self.f0, &mut self.k1);
         for i in 0..n {
             self.xt[i] = x[i] + 0.5 * h * self.k1[i];

@@ -630,14 +630,14 @@ impl ShapeSpec {
                 let sigma = intensity * mean;
                 let a = (-dt * mean / l).exp();
                 let gain = sigma * (1.0 - a * a).sqrt();
-                let mut x = sigma * crate::rng::gaussian(*seed, 0x57_494E_44, 0);
+                let mut x = sigma * crate::rng::gaussian(*seed, 0x5749_4E44, 0);
                 let mut times = Vec::with_capacity(n);
                 let mut vals = Vec::with_capacity(n);
                 for k in 0..n {
                     times.push(k as f64 * dt);
                     // Wind speed stays physical (non-negative).
                     vals.push((mean + x).max(0.0));
-                    x = a * x + gain * crate::rng::gaussian(*seed, 0x57_494E_44, k as u64 + 1);
+                    x = a * x + gain * crate::rng::gaussian(*seed, 0x5749_4E44, k as u64 + 1);
                 }
                 table_from_samples(times, vals, Interpolation::Linear)?
             }

@@ -95,6 +95,7 @@ pub struct Simulator {
     y: Vec<f64>,
     y_true: Vec<f64>,
     noise: Vec<f64>,
+    noise_streams: Vec<crate::rng::Stream>,
     d: Vec<f64>,
     channels: Vec<f64>,
     fs: Vec<f64>,
@@ -170,6 +171,9 @@ impl Simulator {
             y: vec![0.0; p],
             y_true: vec![0.0; p],
             noise: vec![0.0; p],
+            noise_streams: (0..p as u64)
+                .map(|j| crate::rng::Stream::new(scenario.noise_seed, j))
+                .collect(),
             d: vec![0.0; l],
             channels: vec![0.0; c],
             fs: vec![0.0; c],
@@ -197,6 +201,7 @@ impl Simulator {
     /// Back to t = 0 with the initial state.
     pub fn reset(&mut self) {
         self.k = 0;
+        self.rk.invalidate();
         self.x.copy_from_slice(&self.scenario.x0);
         self.faults.reset();
         self.sat_count.iter_mut().for_each(|c| *c = 0);
@@ -300,8 +305,10 @@ impl Simulator {
     /// Compute the measurement at the current time: true output, sensor faults, noise.
     pub fn measure(&mut self) -> &[f64] {
         let t = self.now().as_secs_f64();
-        for (dv, s) in self.d.iter_mut().zip(&self.scenario.disturbances) {
-            *dv = s.value(t);
+        if !self.rk.endpoint_at(t, &mut self.d) {
+            for (dv, s) in self.d.iter_mut().zip(&self.scenario.disturbances) {
+                *dv = s.value(t);
+            }
         }
         self.faults.channels(t, self.t0, &mut self.channels);
         self.fs.fill(0.0);
@@ -329,25 +336,21 @@ impl Simulator {
             &mut self.y_true,
         );
         self.y.copy_from_slice(&self.y_true);
-        let seed = self.scenario.noise_seed;
         let k = self.k;
-        for (i, (nv, sd)) in self
+        // One SplitMix64 stream per output; ziggurat normals.
+        for ((nv, sd), st) in self
             .noise
             .iter_mut()
             .zip(&self.scenario.noise_std)
-            .enumerate()
+            .zip(&self.noise_streams)
         {
-            *nv = if *sd > 0.0 {
-                sd * crate::rng::gaussian(seed, i as u64, k)
-            } else {
-                0.0
-            };
+            *nv = if *sd > 0.0 { sd * st.normal(k) } else { 0.0 };
         }
         self.faults.apply_sensors(
             t,
             self.t0,
             &mut self.y,
-            |i, s, sd| sd * crate::rng::gaussian(s, 1_000 + i as u64, k),
+            |i, s, sd| sd * crate::rng::Stream::new(s, 1_000 + i as u64).normal(k),
             &self.noise,
         );
         &self.y
@@ -479,6 +482,17 @@ impl Simulator {
         controller: &mut dyn Controller,
         record: bool,
     ) -> (Summary, Option<Recording>) {
+        self.run_with(controller, record, &mut |_| true)
+    }
+
+    /// Like [`Simulator::run`], calling `progress(steps_done)` every 1024 periods; the run
+    /// stops early (with what was recorded so far) when it returns `false`.
+    pub fn run_with(
+        &mut self,
+        controller: &mut dyn Controller,
+        record: bool,
+        progress: &mut dyn FnMut(u64) -> bool,
+    ) -> (Summary, Option<Recording>) {
         self.reset();
         let names = controller.signal_names();
         let mut ctrl = vec![0.0; names.len()];
@@ -488,17 +502,21 @@ impl Simulator {
         let mut row = Vec::with_capacity(rec.as_ref().map(|r| r.columns().len()).unwrap_or(0));
         let mut u = vec![0.0; self.u.len()];
         while !self.is_done() {
+            if self.k.is_multiple_of(1024) && !progress(self.k) {
+                break;
+            }
             let now = self.now();
             self.measure();
             controller.step(now, &self.y, &mut u);
             self.actuate(&u);
-            if let Some(r) = rec.as_mut().filter(|_| self.k % every == 0) {
+            if let Some(r) = rec.as_mut().filter(|_| self.k.is_multiple_of(every)) {
                 controller.signals(&mut ctrl);
                 self.record_row(&mut row, &ctrl);
                 r.push_row(&row);
             }
             self.integrate();
         }
+        progress(self.k);
         (self.summary(), rec)
     }
 

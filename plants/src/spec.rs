@@ -108,6 +108,17 @@ impl ParamSpec {
         }
     }
 
+    /// A parameter that must not be negative.
+    pub fn non_negative(name: &str, unit: &str, nominal: f64, description: &str) -> Self {
+        ParamSpec {
+            name: name.into(),
+            unit: unit.into(),
+            description: description.into(),
+            nominal,
+            greater_than: Some(-f64::MIN_POSITIVE),
+        }
+    }
+
     /// A parameter with any finite value.
     pub fn free(name: &str, unit: &str, nominal: f64, description: &str) -> Self {
         ParamSpec {
@@ -126,6 +137,9 @@ impl ParamSpec {
         }
         if let Some(lo) = self.greater_than {
             if v <= lo {
+                if lo == -f64::MIN_POSITIVE {
+                    return Err(format!("{} must not be negative, got {v}", self.name));
+                }
                 return Err(format!("{} must be greater than {lo}, got {v}", self.name));
             }
         }

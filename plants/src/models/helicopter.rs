@@ -4,13 +4,14 @@
 //! ```text
 //! J_ε ε̈ = K_f L_a cos(p) (V_f + V_b) − m_h g L_a sin(ε) + w_ε
 //! J_p p̈ = K_f L_h (V_f − V_b) + w_p
-//! J_λ λ̈ = −K_f L_a sin(p) (V_f + V_b)                      (travel; not in the book)
+//! J_λ λ̈ = −K_f L_a sin(p) (V_f + V_b) − η_λ λ̇               (travel; not in the book)
 //! ```
 //! State `[ε, p, ε̇, ṗ, λ, λ̇]`, inputs the front/back motor voltages (±12 V), outputs the
 //! full state (C = I). Defaults are the book's Table 9.1 (J_ε = 0.91, J_p = 0.0364,
 //! K_f = 0.5, m_h = 1.01, L_a = 0.66, L_h = 0.177, g = 9.81). J_λ is not in Table 9.1: the
 //! default 0.82 kg·m² is the identified travel inertia of the Quanser parameter family in
-//! `../shared/reference/anchors.md` §4.5 (set 2); travel does not feed back into ε or p.
+//! `../shared/reference/anchors.md` §4.5 (set 2), as is the travel friction η_λ = 0.005;
+//! travel does not feed back into ε or p.
 //!
 //! Mechanical stops (ε ±31.75°, p ±32°) are modelled as perfectly inelastic: after each
 //! integration step an angle beyond its stop is put back on the stop and its outward
@@ -50,6 +51,8 @@ pub mod param {
     pub const PITCH_STOP: usize = 9;
     /// Motor voltage limit, V.
     pub const VOLTAGE_LIMIT: usize = 10;
+    /// Travel viscous friction, kg·m²/s.
+    pub const TRAVEL_FRICTION: usize = 11;
 }
 
 /// State indices.
@@ -78,6 +81,7 @@ pub struct Helicopter {
     b2: f64,
     lf: f64,
     travel_gain: f64,
+    travel_damping: f64,
     elevation_stop: f64,
     pitch_stop: f64,
 }
@@ -144,6 +148,12 @@ impl Helicopter {
                 12.0,
                 "motor voltage saturation ±12 V (§9.7)",
             ),
+            ParamSpec::non_negative(
+                "travel_friction",
+                "kg·m²/s",
+                0.005,
+                "travel viscous friction (Quanser identified set; not in the book)",
+            ),
         ];
         let noise = 1e-3; // variance 1e-6 (§9.7)
         let spec = PlantSpec {
@@ -205,6 +215,7 @@ impl Helicopter {
             b2: 0.0,
             lf: 0.0,
             travel_gain: 0.0,
+            travel_damping: 0.0,
             elevation_stop: 0.0,
             pitch_stop: 0.0,
         };
@@ -219,6 +230,7 @@ impl Helicopter {
         self.b2 = p[K_F] * p[L_H] / p[J_PITCH];
         self.lf = p[M_H] * p[G] * p[L_A] / p[J_ELEVATION];
         self.travel_gain = p[K_F] * p[L_A] / p[J_TRAVEL];
+        self.travel_damping = p[TRAVEL_FRICTION] / p[J_TRAVEL];
         self.elevation_stop = p[ELEVATION_STOP];
         self.pitch_stop = p[PITCH_STOP];
         let v = p[VOLTAGE_LIMIT];
@@ -278,7 +290,7 @@ impl Plant for Helicopter {
         dx[2] = self.b1 * cos_p * sum - self.lf * x[0].sin() + d[0] / p[param::J_ELEVATION];
         dx[3] = self.b2 * (u[0] - u[1]) + d[1] / p[param::J_PITCH];
         dx[4] = x[5];
-        dx[5] = -self.travel_gain * sin_p * sum;
+        dx[5] = -self.travel_gain * sin_p * sum - self.travel_damping * x[5];
     }
 
     #[inline]

@@ -219,6 +219,7 @@ mod tests {
     use super::*;
 
     #[test]
+    #[allow(clippy::approx_constant)] // −0.6366 is the book's printed value, not 2/π
     fn reconstructed_matrices_match_the_printed_gains() {
         let ps = PowerSystem::new();
         let a1 = ps.machine_matrix(0);

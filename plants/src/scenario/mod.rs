@@ -424,7 +424,7 @@ impl ScenarioFile {
 
         // Disturbances.
         let mut disturbances = Vec::with_capacity(spec.disturbances.len());
-        for (k, _) in &self.disturbances {
+        for k in self.disturbances.keys() {
             if spec.disturbance_index(k).is_none() {
                 return Err(at(
                     &format!("disturbances.{k}"),

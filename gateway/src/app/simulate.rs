@@ -1,0 +1,197 @@
+//! `ftc-gateway simulate`: run a scenario with a controller in the loop, write the CSV
+//! recording and an SVG plot beside it, print a summary.
+
+use anyhow::{Context, Result};
+use plants::record::Recording;
+use plants::scenario::Scenario;
+use plants::sim::{scenario_controller, Simulator, Summary};
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::Ordering;
+use std::time::Instant;
+
+/// The scenario `simulate` runs when none is given: benchmark fault 7 (a hydraulic
+/// pitch-actuator fault with ramp-in, plateau and ramp-out) on the 4.8 MW wind turbine
+/// with its baseline controller, 4400 s at 100 Hz.
+pub const DEFAULT_SCENARIO: &str =
+    include_str!("../../../config/scenarios/wind-turbine-fault7.toml");
+/// Where the embedded default scenario comes from.
+pub const DEFAULT_SCENARIO_PATH: &str = "config/scenarios/wind-turbine-fault7.toml";
+
+/// Options of `simulate`.
+#[derive(Clone, Debug, Default)]
+pub struct SimulateOptions {
+    /// Scenario file (None: the embedded default).
+    pub scenario: Option<PathBuf>,
+    /// CSV output (None: `runs/<scenario>.csv`).
+    pub out: Option<PathBuf>,
+    /// Skip the plot.
+    pub no_plot: bool,
+    /// Override the scenario's `record_every`.
+    pub record_every: Option<u32>,
+    /// Show a progress bar (on a terminal).
+    pub progress: bool,
+}
+
+/// What `simulate --json` prints.
+#[derive(Clone, Debug, Serialize)]
+pub struct SimulateReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Plant name or file.
+    pub plant: String,
+    /// Controller name.
+    pub controller: String,
+    /// Run statistics.
+    #[serde(flatten)]
+    pub summary: Summary,
+    /// CSV written.
+    pub csv: PathBuf,
+    /// Plot written (if any).
+    pub plot: Option<PathBuf>,
+    /// Wall-clock time of the simulation loop, s.
+    pub wall_time_s: f64,
+    /// Control periods per wall-clock second.
+    pub steps_per_second: f64,
+    /// Stopped early by SIGINT/SIGTERM (the files hold what was simulated).
+    pub interrupted: bool,
+}
+
+/// Load the scenario `simulate` would run.
+pub fn load_scenario(path: Option<&Path>) -> Result<Scenario> {
+    match path {
+        Some(p) => Ok(Scenario::load(p)?),
+        None => Ok(Scenario::from_str_at(
+            DEFAULT_SCENARIO,
+            Path::new(DEFAULT_SCENARIO_PATH),
+        )?),
+    }
+}
+
+fn default_out(s: &Scenario) -> PathBuf {
+    let stem = s
+        .file
+        .file_stem()
+        .map(|x| x.to_string_lossy().to_string())
+        .unwrap_or_else(|| "run".into());
+    PathBuf::from("runs").join(format!("{stem}.csv"))
+}
+
+/// Run `simulate`.
+pub fn simulate(opts: &SimulateOptions) -> Result<(SimulateReport, Recording)> {
+    let mut scenario = load_scenario(opts.scenario.as_deref())?;
+    if let Some(n) = opts.record_every {
+        anyhow::ensure!(n >= 1, "--record-every must be at least 1");
+        scenario.record_every = n;
+    }
+    let out = opts.out.clone().unwrap_or_else(|| default_out(&scenario));
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    let mut controller = scenario_controller(&scenario).with_context(|| {
+        format!(
+            "scenario {} names a controller this plant does not have",
+            scenario.file.display()
+        )
+    })?;
+    let name = scenario.name.clone();
+    let plant = scenario.plant_ref.clone();
+    let steps = scenario.steps;
+    let mut sim = Simulator::new(scenario);
+    let stop = super::interrupted();
+    let bar = opts.progress.then(|| {
+        let b = indicatif::ProgressBar::new(steps);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{spinner} simulating [{bar:40}] {pos}/{len} periods ({eta})",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    });
+    let t0 = Instant::now();
+    let (summary, rec) = sim.run_with(controller.as_mut(), true, &mut |k| {
+        if let Some(b) = &bar {
+            b.set_position(k);
+        }
+        !stop.load(Ordering::SeqCst)
+    });
+    let wall = t0.elapsed().as_secs_f64();
+    if let Some(b) = bar {
+        b.finish_and_clear();
+    }
+    let interrupted = summary.steps < steps;
+    let rec = rec.expect("recording requested");
+    rec.save_csv(&out)
+        .with_context(|| format!("writing {}", out.display()))?;
+    let plot = if opts.no_plot {
+        None
+    } else {
+        let p = out.with_extension("svg");
+        crate::plot::write_svg(&rec, &format!("{name} — {}", controller.name()), &p)
+            .map_err(|e| anyhow::anyhow!(e))
+            .with_context(|| format!("writing {}", p.display()))?;
+        Some(p)
+    };
+    let report = SimulateReport {
+        scenario: name,
+        plant,
+        controller: controller.name().to_string(),
+        steps_per_second: summary.steps as f64 / wall.max(1e-9),
+        summary,
+        csv: out,
+        plot,
+        wall_time_s: wall,
+        interrupted,
+    };
+    Ok((report, rec))
+}
+
+/// Human-readable summary.
+pub fn render(r: &SimulateReport) -> String {
+    let s = &r.summary;
+    let mut out = format!(
+        "{} on {} with {}: {} periods of {} s ({} s){}\n",
+        r.scenario,
+        r.plant,
+        r.controller,
+        s.steps,
+        s.dt_s,
+        s.duration,
+        if r.interrupted {
+            " — INTERRUPTED, files hold the part simulated"
+        } else {
+            ""
+        }
+    );
+    let sat: Vec<String> = s
+        .saturation_fraction
+        .iter()
+        .map(|(k, v)| format!("{k} {:.1} %", 100.0 * v))
+        .collect();
+    out.push_str(&format!("  saturation: {}\n", sat.join(", ")));
+    out.push_str(&format!(
+        "  stops: {} ({:.3} s on a stop)\n",
+        if s.stop_hit { "hit" } else { "not hit" },
+        s.time_on_stops
+    ));
+    let mx: Vec<String> = s
+        .max_abs_state
+        .iter()
+        .map(|(k, v)| format!("{k} {v:.4}"))
+        .collect();
+    out.push_str(&format!("  max |x|: {}\n", mx.join(", ")));
+    if !s.finite {
+        out.push_str("  WARNING: the state became non-finite\n");
+    }
+    out.push_str(&format!(
+        "  {:.0} periods/s ({:.3} s wall)\n  recording: {}\n",
+        r.steps_per_second,
+        r.wall_time_s,
+        r.csv.display()
+    ));
+    if let Some(p) = &r.plot {
+        out.push_str(&format!("  plot: {}\n", p.display()));
+    }
+    out
+}
