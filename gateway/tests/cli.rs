@@ -1,0 +1,122 @@
+//! End-to-end tests of the `ftc-gateway` binary: real processes, real files.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ftc-gateway"))
+}
+
+fn repo() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("ftc-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn plants_lists_every_builtin_with_signals() {
+    let out = bin().args(["plants", "--json"]).output().unwrap();
+    assert!(out.status.success());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let names: Vec<&str> = v.as_array().unwrap().iter().map(|p| p["name"].as_str().unwrap()).collect();
+    assert_eq!(
+        names,
+        [
+            "helicopter",
+            "wind-turbine",
+            "example-1-1",
+            "motivating",
+            "aircraft",
+            "dc-motor",
+            "loe-example",
+            "dc-motor-tracking",
+            "lateral-aircraft",
+            "power-system"
+        ]
+    );
+    let heli = &v[0];
+    assert_eq!(heli["inputs"][0]["name"], "front_motor_v");
+    assert_eq!(heli["inputs"][0]["max"], 12.0);
+    assert_eq!(heli["design_model"]["n"], 4);
+    assert_eq!(heli["design_model"]["nonlinear"], true);
+    let text = bin().arg("plants").output().unwrap();
+    assert!(String::from_utf8_lossy(&text.stdout).contains("wind-turbine"));
+}
+
+#[test]
+fn simulate_writes_csv_plot_and_json_summary() {
+    let dir = scratch("sim");
+    let csv = dir.join("h3.csv");
+    let out = bin()
+        .args(["simulate", "--json", "--scenario"])
+        .arg(repo().join("config/scenarios/helicopter-case3.toml"))
+        .arg("--out")
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["steps"], 20000);
+    assert_eq!(v["duration"], 20.0);
+    assert!(v["saturation_fraction"]["front_motor_v"].is_number());
+    assert!(v["stop_hit"].is_boolean());
+    assert!(v["time_on_stops"].as_f64().unwrap() >= 0.0);
+    assert!(v["max_abs_state"]["elevation_rad"].as_f64().unwrap() <= 31.75f64.to_radians() + 1e-12);
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header = text.lines().next().unwrap();
+    for col in ["t_s", "cmd:front_motor_v", "u:front_motor_v", "y:elevation_rad", "x:elevation_rad", "fault:input:back_motor_v"] {
+        assert!(header.split(',').any(|c| c == col), "missing column {col}");
+    }
+    assert_eq!(text.lines().count(), 20001);
+    let svg = std::fs::read_to_string(csv.with_extension("svg")).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("elevation_rad"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn simulate_default_runs_the_embedded_benchmark_scenario() {
+    let dir = scratch("default");
+    let out = bin().args(["simulate", "--json", "--no-plot", "--record-every", "1000"]).current_dir(&dir).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["plant"], "wind-turbine");
+    assert_eq!(v["steps"], 440_000);
+    assert_eq!(v["controller"], "benchmark-baseline");
+    assert!(dir.join("runs/wind-turbine-fault7.csv").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_config_exits_2_naming_file_key_and_line() {
+    let dir = scratch("bad");
+    let f = dir.join("bad.toml");
+    std::fs::write(
+        &f,
+        "plant = 'helicopter'\nduration_s = 10\n\n[[fault]]\nkind = 'sensor-bias'\ntarget = 'pitch_rad'\nstart_s = 4\nend_s = 1\nshape = { kind = 'constant', value = 0.1 }\n",
+    )
+    .unwrap();
+    let out = bin().args(["simulate", "--scenario"]).arg(&f).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("bad.toml:8:"), "{err}");
+    assert!(err.contains("fault[0].end_s"), "{err}");
+    std::fs::write(&f, "plant = 'helicopter'\nduration_s = 10\nbogus = 1\n").unwrap();
+    let out = bin().args(["simulate", "--scenario"]).arg(&f).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown field `bogus`"));
+    let out = bin().args(["simulate", "--scenario", "/no/such/file.toml"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("/no/such/file.toml"));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn help_is_available() {
+    let out = bin().args(["simulate", "--help"]).output().unwrap();
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stdout).contains("--scenario"));
+}
