@@ -5,4 +5,9 @@
 #![allow(non_snake_case)]
 
 pub mod app;
+pub mod certificate;
+pub mod design;
+pub mod gains;
+pub mod lmi;
 pub mod plot;
+pub mod runtime;

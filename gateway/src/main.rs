@@ -31,6 +31,28 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Design observer and controller gains for a plant with an FE/FTC strategy.
+    Design {
+        /// Built-in plant name (see `plants`) or a plant file.
+        #[arg(long)]
+        plant: String,
+        /// Strategy: nominal, separated, sequential, iterative.
+        #[arg(long)]
+        strategy: String,
+        /// Design options (TOML).
+        #[arg(long)]
+        options: Option<PathBuf>,
+        /// Gains output (.toml or .json; default gains/<plant>-<strategy>.toml).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Write every LMI problem in the neutral JSON form into this directory (before
+        /// solving), for outside solvers.
+        #[arg(long)]
+        export_dir: Option<PathBuf>,
+    },
     /// Run a scenario with a controller in the loop; write a CSV recording and an SVG plot.
     Simulate {
         /// Scenario file (TOML). Without it, the embedded default: wind-turbine benchmark
@@ -49,6 +71,16 @@ enum Command {
         /// Record every n-th control period (overrides the scenario's record_every).
         #[arg(long)]
         record_every: Option<u32>,
+        /// Design this FE/FTC strategy for the scenario's plant at start-up and run it
+        /// (nominal, separated, sequential, iterative).
+        #[arg(long)]
+        strategy: Option<String>,
+        /// Run the FE/FTC loop from a gains file written by `design`.
+        #[arg(long)]
+        gains: Option<PathBuf>,
+        /// Design options for --strategy (TOML).
+        #[arg(long)]
+        options: Option<PathBuf>,
     },
 }
 
@@ -62,18 +94,46 @@ fn run(cli: Cli) -> Result<()> {
                 print!("{}", app::plants_cmd::render(&list));
             }
         }
+        Command::Design {
+            plant,
+            strategy,
+            options,
+            out,
+            json,
+            export_dir,
+        } => {
+            let args = app::design_cmd::DesignArgs {
+                plant,
+                strategy,
+                options,
+                out,
+                export_dir,
+            };
+            let (d, path) = app::design_cmd::run(&args)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&d.report)?);
+            } else {
+                print!("{}", app::design_cmd::render(&d, &path));
+            }
+        }
         Command::Simulate {
             scenario,
             out,
             json,
             no_plot,
             record_every,
+            strategy,
+            gains,
+            options,
         } => {
             let opts = app::simulate::SimulateOptions {
                 scenario,
                 out,
                 no_plot,
                 record_every,
+                strategy,
+                gains,
+                options,
                 progress: !json && std::io::IsTerminal::is_terminal(&std::io::stderr()),
             };
             let (report, _) = app::simulate::simulate(&opts)?;

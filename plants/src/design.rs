@@ -26,6 +26,11 @@ pub struct Lipschitz {
     pub constant: f64,
     /// Evaluates `g(x)` into `out` (both of the design model's state dimension).
     pub function: VectorFn,
+    /// n × r matrix G_g with g(x) = G_g ρ(x) and ‖ρ(x₁) − ρ(x₂)‖ ≤ L_f ‖x₁ − x₂‖: the
+    /// directions g acts in (the identity when nothing narrower is known). Designs that
+    /// bound 2xᵀPg use it: the unstructured bound ε⁻¹PP + εL_f²I is infeasible whenever g's
+    /// gain exceeds 1 in directions the input cannot reach (see gateway::design::nonlinear).
+    pub input: DMatrix<f64>,
 }
 
 impl fmt::Debug for Lipschitz {
@@ -40,9 +45,10 @@ impl fmt::Debug for Lipschitz {
 impl Serialize for Lipschitz {
     fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
         use serde::ser::SerializeStruct;
-        let mut st = s.serialize_struct("Lipschitz", 2)?;
+        let mut st = s.serialize_struct("Lipschitz", 3)?;
         st.serialize_field("description", &self.description)?;
         st.serialize_field("constant", &self.constant)?;
+        st.serialize_field("input_columns", &self.input.ncols())?;
         st.end()
     }
 }
@@ -185,6 +191,74 @@ impl DesignModel {
             A,
             B,
             C,
+        }
+    }
+}
+
+impl DesignModel {
+    /// A stable 64-bit FNV-1a fingerprint of everything a design depends on (matrices,
+    /// maps, names, the Lipschitz constant), as 16 hex digits. Gain artifacts record it so
+    /// a loop refuses gains designed for a different plant or parameter set.
+    pub fn fingerprint(&self) -> String {
+        let mut h = Fnv::default();
+        for (tag, m) in [
+            ("A", Some(&self.A)),
+            ("B", Some(&self.B)),
+            ("C", Some(&self.C)),
+            ("D", Some(&self.D)),
+            ("D2", Some(&self.D2)),
+            ("F", Some(&self.F)),
+            ("Fs", Some(&self.Fs)),
+            ("M", self.M.as_ref()),
+            ("N", self.N.as_ref()),
+        ] {
+            h.eat(tag.as_bytes());
+            if let Some(m) = m {
+                h.eat(&(m.nrows() as u64).to_le_bytes());
+                h.eat(&(m.ncols() as u64).to_le_bytes());
+                m.iter().for_each(|v| h.eat(&v.to_bits().to_le_bytes()));
+            }
+        }
+        for v in self
+            .state_map
+            .iter()
+            .chain(&self.input_map)
+            .chain(&self.output_map)
+        {
+            h.eat(&(*v as u64).to_le_bytes());
+        }
+        for n in self.fault_names.iter().chain(&self.sensor_fault_names) {
+            h.eat(n.as_bytes());
+            h.eat(&[0]);
+        }
+        self.input_offset
+            .iter()
+            .for_each(|v| h.eat(&v.to_bits().to_le_bytes()));
+        if let Some(g) = &self.nonlinearity {
+            h.eat(&g.constant.to_bits().to_le_bytes());
+            h.eat(g.description.as_bytes());
+            g.input
+                .iter()
+                .for_each(|v| h.eat(&v.to_bits().to_le_bytes()));
+        }
+        format!("{:016x}", h.0)
+    }
+}
+
+/// FNV-1a, 64 bit.
+struct Fnv(u64);
+
+impl Default for Fnv {
+    fn default() -> Self {
+        Fnv(0xcbf2_9ce4_8422_2325)
+    }
+}
+
+impl Fnv {
+    fn eat(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 ^= *b as u64;
+            self.0 = self.0.wrapping_mul(0x0000_0100_0000_01B3);
         }
     }
 }

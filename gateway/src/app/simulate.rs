@@ -6,6 +6,7 @@ use plants::record::Recording;
 use plants::scenario::Scenario;
 use plants::sim::{scenario_controller, Simulator, Summary};
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::Instant;
@@ -31,6 +32,12 @@ pub struct SimulateOptions {
     pub record_every: Option<u32>,
     /// Show a progress bar (on a terminal).
     pub progress: bool,
+    /// Design this strategy for the scenario's plant at start-up and run it.
+    pub strategy: Option<String>,
+    /// Run the loop from this gains file.
+    pub gains: Option<PathBuf>,
+    /// Design options for `strategy`.
+    pub options: Option<PathBuf>,
 }
 
 /// What `simulate --json` prints.
@@ -55,6 +62,46 @@ pub struct SimulateReport {
     pub steps_per_second: f64,
     /// Stopped early by SIGINT/SIGTERM (the files hold what was simulated).
     pub interrupted: bool,
+    /// Estimation is scored from this time on, s.
+    pub settle_s: f64,
+    /// Fault-estimation RMSE after `settle_s`, per estimated fault (`input:<name>` or
+    /// `channel:<name>`); empty without fault estimation.
+    pub fe_rmse: BTreeMap<String, f64>,
+    /// State-estimation RMSE after `settle_s`, per design state.
+    pub state_rmse: BTreeMap<String, f64>,
+}
+
+/// RMSE of `ctrl:<prefix><suffix>` against `<truth_prefix><suffix>` over rows with t ≥ settle.
+pub fn estimation_rmse(
+    rec: &Recording,
+    prefix: &str,
+    truth_prefix: &str,
+    settle_s: f64,
+) -> BTreeMap<String, f64> {
+    let mut out = BTreeMap::new();
+    let t = rec.column("t_s").unwrap_or_default();
+    for c in rec.columns() {
+        let Some(suffix) = c.strip_prefix(&format!("ctrl:{prefix}")) else {
+            continue;
+        };
+        let (Some(est), Some(truth)) = (
+            rec.column(c),
+            rec.column(&format!("{truth_prefix}{suffix}")),
+        ) else {
+            continue;
+        };
+        let (mut sum, mut n) = (0.0, 0usize);
+        for i in 0..t.len() {
+            if t[i] >= settle_s {
+                sum += (est[i] - truth[i]).powi(2);
+                n += 1;
+            }
+        }
+        if n > 0 {
+            out.insert(suffix.to_string(), (sum / n as f64).sqrt());
+        }
+    }
+    out
 }
 
 /// Load the scenario `simulate` would run.
@@ -77,6 +124,40 @@ fn default_out(s: &Scenario) -> PathBuf {
     PathBuf::from("runs").join(format!("{stem}.csv"))
 }
 
+/// The controller for a run: an FE/FTC loop from `--gains` or designed from `--strategy`,
+/// else the scenario's own (none, open-loop or the plant's baseline).
+pub fn build_controller(
+    scenario: &Scenario,
+    opts: &SimulateOptions,
+) -> Result<Box<dyn plants::plant::Controller>> {
+    let dm = scenario.plant.design_model();
+    let spec = scenario.plant.spec();
+    let dt = scenario.dt.as_secs_f64();
+    match (&opts.gains, &opts.strategy) {
+        (Some(_), Some(_)) => anyhow::bail!("give either --gains or --strategy, not both"),
+        (Some(path), None) => {
+            let g = crate::gains::Gains::load(path)?;
+            crate::runtime::build_loop(&g, &dm, spec, dt)
+                .with_context(|| format!("loading gains from {}", path.display()))
+        }
+        (None, Some(s)) => {
+            let strategy = super::design_cmd::parse_strategy(s)?;
+            let o = super::design_cmd::load_options(opts.options.as_deref())?;
+            let d = crate::design::design(&dm, &scenario.plant_ref, strategy, &o).with_context(
+                || format!("designing {strategy} for plant {}", scenario.plant_ref),
+            )?;
+            tracing::info!(strategy = %strategy, gamma = ?d.report.gamma, "designed at start-up");
+            Ok(crate::runtime::build_loop(&d.gains, &dm, spec, dt)?)
+        }
+        (None, None) => scenario_controller(scenario).with_context(|| {
+            format!(
+                "scenario {} names a controller this plant does not have",
+                scenario.file.display()
+            )
+        }),
+    }
+}
+
 /// Run `simulate`.
 pub fn simulate(opts: &SimulateOptions) -> Result<(SimulateReport, Recording)> {
     let mut scenario = load_scenario(opts.scenario.as_deref())?;
@@ -88,12 +169,7 @@ pub fn simulate(opts: &SimulateOptions) -> Result<(SimulateReport, Recording)> {
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
-    let mut controller = scenario_controller(&scenario).with_context(|| {
-        format!(
-            "scenario {} names a controller this plant does not have",
-            scenario.file.display()
-        )
-    })?;
+    let mut controller = build_controller(&scenario, opts)?;
     let name = scenario.name.clone();
     let plant = scenario.plant_ref.clone();
     let steps = scenario.steps;
@@ -133,7 +209,13 @@ pub fn simulate(opts: &SimulateOptions) -> Result<(SimulateReport, Recording)> {
             .with_context(|| format!("writing {}", p.display()))?;
         Some(p)
     };
+    let settle_s = sim.scenario().settle_s;
+    let fe_rmse = estimation_rmse(&rec, "estimate:fault:", "fault:", settle_s);
+    let state_rmse = estimation_rmse(&rec, "estimate:x:", "x:", settle_s);
     let report = SimulateReport {
+        settle_s,
+        fe_rmse,
+        state_rmse,
         scenario: name,
         plant,
         controller: controller.name().to_string(),
@@ -190,6 +272,12 @@ pub fn render(r: &SimulateReport) -> String {
         r.wall_time_s,
         r.csv.display()
     ));
+    for (k, v) in &r.fe_rmse {
+        out.push_str(&format!(
+            "  fault-estimation RMSE {k} (t ≥ {} s): {v:.6}\n",
+            r.settle_s
+        ));
+    }
     if let Some(p) = &r.plot {
         out.push_str(&format!("  plot: {}\n", p.display()));
     }

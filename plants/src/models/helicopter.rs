@@ -333,6 +333,7 @@ impl Plant for Helicopter {
         dm.nonlinearity = Some(Lipschitz {
             description: "g(x) = [0, 0, −(m_h g L_a/J_ε) sin x₁, 0]".into(),
             constant: lf,
+            input: crate::design::col(&[0.0, 0.0, 1.0, 0.0]),
             function: Arc::new(move |x: &[f64], out: &mut [f64]| {
                 out[0] = 0.0;
                 out[1] = 0.0;

@@ -1,0 +1,153 @@
+//! Design time per strategy, beside cvxpy + Clarabel on the same exported problems.
+//!
+//! `cargo bench -p ftc-gateway --bench design` (needs the Python peers of scripts/setup).
+//! For every (plant, strategy): the median wall time of the whole Rust design over 5 runs
+//! (assembly, every solve, recovery, certificate), the Rust time of its LMI solves alone
+//! (assembly + Clarabel), and cvxpy + Clarabel's `prob.solve` time on the same problems
+//! exported to the neutral JSON form (scripts/peers/solve_lmi.py), with the ratio. Random
+//! plants have 4, 8, 16 and 24 states; the iterative strategy is capped at 3 iterations on
+//! them (a full run is hundreds of solves). Results: docs/benchmarks.md.
+
+use ftc_gateway::design::{design, Design, DesignOptions, Strategy};
+use ftc_gateway::lmi::testbed::SeededRng;
+use nalgebra::DMatrix;
+use plants::design::DesignModel;
+use plants::models::builtin;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+#[allow(non_snake_case)]
+fn random_plant(n: usize, seed: u64) -> DesignModel {
+    let mut rng = SeededRng::new(seed);
+    let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
+    let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.3;
+    let B = rng.normal_matrix(n, m);
+    let C = rng.normal_matrix(p, n);
+    let mut dm = DesignModel::linear(A, B.clone(), C);
+    dm.D = rng.normal_matrix(n, l) * 0.5;
+    dm.D2 = DMatrix::zeros(p, l);
+    dm.F = B.columns(0, 1).into_owned();
+    dm.fault_names = vec!["fa".into()];
+    dm.M = Some(DMatrix::identity(n, n) * 0.1);
+    dm.N = Some(DMatrix::identity(n, n) * 0.1);
+    dm
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+fn main() {
+    // `cargo bench` passes --bench; run only when invoked as a benchmark.
+    if std::env::args().any(|a| a == "--list") {
+        return;
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let python = std::env::var_os("FTC_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join(".venv/bin/python"));
+    let dir = std::env::temp_dir().join(format!("ftc-bench-design-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut rows = Vec::new();
+    let mut plants: Vec<(String, DesignModel)> =
+        ["motivating", "aircraft", "dc-motor", "helicopter"]
+            .iter()
+            .map(|p| (p.to_string(), builtin(p).unwrap().design_model()))
+            .collect();
+    for n in [4, 8, 16, 24] {
+        plants.push((format!("random-{n}"), random_plant(n, 100 + n as u64)));
+    }
+    for (name, dm) in &plants {
+        for s in [
+            Strategy::Nominal,
+            Strategy::Separated,
+            Strategy::Sequential,
+            Strategy::Iterative,
+        ] {
+            let mut opts = DesignOptions::default();
+            if name.starts_with("random") {
+                opts.iterative.max_iterations = 3;
+            }
+            let runs = if dm.n() >= 16 { 1 } else { 5 };
+            let mut times = Vec::new();
+            let mut last: Option<Design> = None;
+            let mut failed = None;
+            for _ in 0..runs {
+                let t0 = Instant::now();
+                match design(dm, name, s, &opts) {
+                    Ok(d) => last = Some(d),
+                    Err(e) => {
+                        failed = Some(e.to_string());
+                        break;
+                    }
+                }
+                times.push(t0.elapsed().as_secs_f64());
+            }
+            let Some(d) = last else {
+                println!(
+                    "{name:12} {s:11} design failed: {}",
+                    failed
+                        .unwrap_or_default()
+                        .chars()
+                        .take(90)
+                        .collect::<String>()
+                );
+                continue;
+            };
+            let rust_solves: f64 = d
+                .problems
+                .iter()
+                .map(|p| p.info.solve_time_s + p.info.build_time_s)
+                .sum();
+            let files: Vec<PathBuf> = d
+                .problems
+                .iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    let f = dir.join(format!("{name}-{s}-{i:03}.json"));
+                    std::fs::write(&f, p.problem.to_json()).unwrap();
+                    f
+                })
+                .collect();
+            let out = dir.join(format!("{name}-{s}-result.json"));
+            let status = Command::new(&python)
+                .arg(root.join("scripts/peers/solve_lmi.py"))
+                .args(["--solvers", "CLARABEL", "--out"])
+                .arg(&out)
+                .args(&files)
+                .env("OPENBLAS_NUM_THREADS", "1")
+                .output();
+            let cvx: f64 = match status {
+                Ok(o) if o.status.success() => {
+                    let v: serde_json::Value =
+                        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+                    v.as_object()
+                        .unwrap()
+                        .values()
+                        .map(|r| r["CLARABEL"]["solve_time_s"].as_f64().unwrap_or(f64::NAN))
+                        .sum()
+                }
+                _ => f64::NAN,
+            };
+            let row = format!(
+                "| {name} | {s} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1}× |",
+                dm.n(),
+                d.problems.len(),
+                1e3 * median(times),
+                1e3 * rust_solves,
+                1e3 * cvx,
+                cvx / rust_solves
+            );
+            println!("{row}");
+            rows.push(row);
+        }
+    }
+    println!("\n| plant | strategy | n | LMI solves | Rust design (median, ms) | Rust LMIs (ms) | cvxpy+Clarabel same LMIs (ms) | cvxpy / Rust |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        println!("{r}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,66 @@
+//! LMI modelling layer over Clarabel: write the book's block LMIs block by block, solve them
+//! with Clarabel's PSD-triangle cone, export them to a neutral JSON form for outside peers.
+//!
+//! Pure (no IO, no clock on the control path: design runs offline). Layout:
+//! - [`variable`]: symmetric / full / scalar decision variables and their coordinates;
+//! - [`expr`]: affine matrix expressions ([`Expr`], [`he`]), exact term algebra;
+//! - [`block`]: symmetric block matrices from their upper blocks (the ★ filled by symmetry);
+//! - [`problem`]: constraints (with name and family) and the objective;
+//! - [`solve`]: assembly into Clarabel, outcome ([`Solution`] or [`SolveError`]) and
+//!   constraint margins recomputed with nalgebra;
+//! - [`packing`]: the one PSD packing (upper triangle, column by column, √2 off-diagonal);
+//! - [`export`]: neutral JSON (`to_json`), recovering values from a coordinate vector;
+//! - [`problems`]: Lyapunov, Bounded Real Lemma 1.1, state-feedback H∞, observer (2.24);
+//! - [`regularise`](mod@regularise): the fix-γ-and-regularise recipe of feasibility.md;
+//! - [`testbed`]: seeded random plants for tests and benchmarks.
+//!
+//! ```
+//! use ftc_gateway::lmi::{he, BlockMatrix, Problem, SolverSettings};
+//! use nalgebra::DMatrix;
+//! # #[allow(non_snake_case)]
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let A = DMatrix::from_row_slice(2, 2, &[-1.0, 2.0, 0.0, -3.0]);
+//! let D = DMatrix::from_row_slice(2, 1, &[1.0, 1.0]);
+//! let C = DMatrix::from_row_slice(1, 2, &[1.0, 0.0]);
+//! let mut p = Problem::new("BRL");
+//! let P = p.symmetric("P", 2)?;
+//! let gamma = p.scalar("gamma")?;
+//! p.add_positive_definite("P ≻ 0", "Lyapunov matrix", P, 1e-8)?;
+//! let M = BlockMatrix::new(3)
+//!     .block(0, 0, he(P * &A))
+//!     .block(0, 1, P * &D)
+//!     .block(0, 2, C.transpose())
+//!     .block(1, 1, -gamma.times_identity(1))
+//!     .block(2, 2, -gamma.times_identity(1));
+//! p.add_negative_definite("BRL", "bounded real lemma (1.1)", M, 1e-9)?;
+//! p.minimize(gamma)?;
+//! let sol = p.solve(&SolverSettings::default())?;
+//! assert!(sol.scalar(gamma)? > 0.0 && sol.min_slack() > -1e-7);
+//! # Ok(()) }
+//! ```
+#![allow(non_snake_case)]
+
+mod affine;
+pub mod block;
+mod error;
+pub mod export;
+pub mod expr;
+pub mod packing;
+pub mod problem;
+pub mod problems;
+pub mod regularise;
+pub mod solve;
+pub mod testbed;
+pub mod variable;
+
+pub use block::{BlockMatrix, SymmetricBlocks};
+pub use error::LmiError;
+pub use export::{ExportedConstraint, ExportedProblem, EXPORT_FORMAT};
+pub use expr::{he, Expr};
+pub use problem::{ConstraintId, Inequality, IntoLmiMatrix, LmiSense, Problem};
+pub use regularise::{regularise, Regularised, Regulariser, FAMILY_REGULARISATION};
+pub use solve::{
+    ConstraintKind, ConstraintReport, DirectSolveMethod, InfeasibilityKind, Quality, Solution,
+    SolveError, SolveInfo, SolverSettings, Suspect,
+};
+pub use variable::{MatVar, ScalarVar, Values, VarKind};

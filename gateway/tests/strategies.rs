@@ -1,0 +1,225 @@
+//! The strategies of chapters 2–4 against the book (where it reproduces), against what the
+//! derivations guarantee (where it does not), and in closed-loop simulation.
+
+use ftc_gateway::design::{design, Design, DesignOptions, Strategy};
+use ftc_gateway::runtime::FtcLoop;
+use plants::models::builtin;
+use plants::scenario::Scenario;
+use plants::sim::Simulator;
+use std::path::Path;
+
+fn designed(plant: &str, s: Strategy) -> Design {
+    let dm = builtin(plant).unwrap().design_model();
+    design(&dm, plant, s, &DesignOptions::default()).unwrap_or_else(|e| panic!("{plant} {s}: {e}"))
+}
+
+fn scenario(name: &str) -> Scenario {
+    Scenario::load(
+        &Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../config/scenarios")
+            .join(name),
+    )
+    .unwrap()
+}
+
+/// Run a scenario with a design; returns (summary, FE RMSE of the single fault after settle).
+fn run(name: &str, d: &Design) -> (plants::sim::Summary, f64, plants::record::Recording) {
+    let s = scenario(name);
+    let dm = s.plant.design_model();
+    let mut l = FtcLoop::new(&d.gains, &dm, s.plant.spec(), s.dt.as_secs_f64()).unwrap();
+    let settle = s.settle_s;
+    let mut sim = Simulator::new(s);
+    let (sum, rec) = sim.run(&mut l, true);
+    let rec = rec.unwrap();
+    let fe = ftc_gateway::app::simulate::estimation_rmse(&rec, "estimate:fault:", "fault:", settle);
+    (sum, fe.values().next().copied().unwrap_or(f64::NAN), rec)
+}
+
+#[test]
+fn every_strategy_is_certified_on_the_book_plants() {
+    for plant in ["motivating", "aircraft", "dc-motor", "dc-motor-tracking"] {
+        for s in [
+            Strategy::Nominal,
+            Strategy::Separated,
+            Strategy::Sequential,
+            Strategy::Iterative,
+        ] {
+            if plant == "motivating" && s == Strategy::Iterative {
+                continue; // see iterative_reports_infeasibility_on_the_motivating_example
+            }
+            let d = designed(plant, s);
+            let c = &d.report.certificate;
+            assert!(c.hurwitz && c.max_real_eigenvalue < 0.0, "{plant} {s}");
+            for (k, g) in &c.claimed {
+                assert!(
+                    c.hinf[k] <= g * (1.0 + 1e-6),
+                    "{plant} {s}: ‖{k}‖∞ = {} > {g}",
+                    c.hinf[k]
+                );
+            }
+            // The artifact round-trips and loads into the loop.
+            let text = toml::to_string(&d.gains).unwrap();
+            let back: ftc_gateway::gains::Gains = toml::from_str(&text).unwrap();
+            assert_eq!(back, d.gains);
+        }
+    }
+}
+
+#[test]
+fn motivating_example_observer_optimum_matches_the_book() {
+    // (2.24) re-solved: γ_e ≈ 4.467 (book 4.4671); the controller optimum of (2.27) is
+    // 0.62–0.66 reached only with unbounded gains (digest: the printed 1.0321 is a
+    // solver-dependent point, not a minimum).
+    let d = designed("motivating", Strategy::Separated);
+    assert!(
+        (d.report.gamma_optimal["observer"] - 4.467).abs() < 0.01,
+        "{:?}",
+        d.report.gamma_optimal
+    );
+    let gc = d.report.gamma_optimal["controller"];
+    assert!(gc > 0.6 && gc < 1.0321, "γ_c* = {gc}");
+}
+
+#[test]
+fn sequential_reproduces_the_chapter3_numbers() {
+    // Step 1 (3.43): min γ = 5.4888 for the aircraft with C_x = I5.
+    let d = designed("aircraft", Strategy::Sequential);
+    assert!((d.report.gamma_optimal["controller"] - 5.4888).abs() < 5e-4);
+    // Table 3.1: on the motivating example step 2 is infeasible at the optimum γ* ≈ 0.62
+    // and first feasible around 31 (book); the search must find a threshold of that order,
+    // and the design backs off above it (the book used γ = 40).
+    let m = designed("motivating", Strategy::Sequential);
+    let thr = m.report.gamma_optimal["controller_step2_threshold"];
+    assert!(thr > 10.0 && thr < 60.0, "threshold {thr}");
+    assert!(m.report.gamma["controller"] >= thr);
+    assert!(m.report.notes.iter().any(|n| n.contains("infeasible")));
+}
+
+#[test]
+fn iterative_gamma_never_increases_and_improves_on_sequential() {
+    // Prop. 2: γ⁽ʲ⁾ is non-increasing; the first iteration already improves on the
+    // sequential (baseline) γ (digest: 5.4888 → ≈3.7). γ* = 2.0962 at j* = 26 is solver-path
+    // dependent and not asserted.
+    let d = designed("aircraft", Strategy::Iterative);
+    let it = &d.report.iterations;
+    assert!(!it.is_empty());
+    let g0 = d.report.gamma["baseline"];
+    assert!(it[0].gamma < g0, "γ(1) = {} ≥ γ0 = {g0}", it[0].gamma);
+    let mut prev = g0;
+    for r in it {
+        assert!(
+            r.gamma <= prev * (1.0 + 1e-6),
+            "γ rose at j = {}: {} > {prev}",
+            r.j,
+            r.gamma
+        );
+        prev = r.gamma;
+    }
+    let seq = designed("aircraft", Strategy::Sequential);
+    assert!(d.report.gamma["iterative"] < seq.report.gamma["controller"]);
+    // And the stopping rule either triggered or the cap was reached and said so.
+    let last = it.last().unwrap();
+    assert!(last.change < 1e-5 || d.report.notes.iter().any(|n| n.contains("cap")));
+}
+
+#[test]
+fn iterative_reports_infeasibility_on_the_motivating_example() {
+    // P1 of (4.31) with the corrected identity placement has no solution for the
+    // motivating example at any tried γ₀: the design must fail with a clear reason,
+    // never return gains.
+    let dm = builtin("motivating").unwrap().design_model();
+    let e = design(
+        &dm,
+        "motivating",
+        Strategy::Iterative,
+        &DesignOptions::default(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("P1 (4.31) stayed infeasible"), "{e}");
+}
+
+#[test]
+fn aircraft_closed_loop_integrated_strategies_estimate_the_fault() {
+    // Sect. 3.7 / 4.6 scenarios with ΔA = 0.05 sin(0.1πt) A_p and the random d1: the
+    // sequential and iterative loops stay bounded and track the fault; the iterative one
+    // estimates better (the chapter's claim); the nominal loop (no FE/FTC) carries the
+    // fault-driven offset.
+    let seq = designed("aircraft", Strategy::Sequential);
+    let it = designed("aircraft", Strategy::Iterative);
+    let nom = designed("aircraft", Strategy::Nominal);
+    let (s_sum, s_fe, _) = run("aircraft-ch3.toml", &seq);
+    let (i_sum, i_fe, _) = run("aircraft-ch3.toml", &it);
+    let (n_sum, _, n_rec) = run("aircraft-ch3.toml", &nom);
+    assert!(s_sum.finite && i_sum.finite && n_sum.finite);
+    assert!(s_fe < 0.06, "sequential FE RMSE {s_fe}");
+    assert!(i_fe < 0.06, "iterative FE RMSE {i_fe}");
+    assert!(i_fe < s_fe, "iterative {i_fe} vs sequential {s_fe}");
+    // During the full fault (50 < t ≤ 80) the nominal state x1 sits at the offset
+    // −(A+BK)⁻¹F f ≠ 0, the FTC loops regulate it.
+    let t = n_rec.column("t_s").unwrap();
+    let mean_abs = |rec: &plants::record::Recording| {
+        let x = rec.column("x:x4").unwrap();
+        let idx: Vec<usize> = (0..t.len())
+            .filter(|&i| t[i] > 60.0 && t[i] <= 80.0)
+            .collect();
+        idx.iter().map(|&i| x[i].abs()).sum::<f64>() / idx.len() as f64
+    };
+    let (_, _, s_rec) = run("aircraft-ch3.toml", &seq);
+    assert!(
+        mean_abs(&n_rec) > 5.0 * mean_abs(&s_rec),
+        "nominal {} vs sequential {}",
+        mean_abs(&n_rec),
+        mean_abs(&s_rec)
+    );
+}
+
+#[test]
+fn motivating_integrated_design_is_stable_where_the_books_separated_one_is_not() {
+    // At ΔA = 0.018 A the book's separated K, L destabilise the loop (digest TC-19, pinned
+    // in design::composite). Our sequential design runs that scenario stably and estimates
+    // the 0/0.1/0 fault.
+    let seq = designed("motivating", Strategy::Sequential);
+    let (sum, fe, rec) = run("motivating-uncertain.toml", &seq);
+    assert!(sum.finite);
+    assert!(sum.max_abs_state["x1"] < 1.0, "{:?}", sum.max_abs_state);
+    assert!(fe < 0.05, "FE RMSE {fe}");
+    let t = rec.column("t_s").unwrap();
+    let f = rec.column("ctrl:estimate:fault:channel:fa").unwrap();
+    let idx: Vec<usize> = (0..t.len())
+        .filter(|&i| t[i] > 12.0 && t[i] <= 20.0)
+        .collect();
+    let mean = idx.iter().map(|&i| f[i]).sum::<f64>() / idx.len() as f64;
+    assert!(
+        (mean - 0.1).abs() < 0.005,
+        "mean f̂ on the fault window {mean}"
+    );
+}
+
+#[test]
+fn sampled_instability_is_refused_with_a_reason() {
+    // The separated aircraft observer is certified in continuous time but has modes of
+    // |λ| ~ 1e4: at the scenario's 100 Hz the sampled loop is unstable and the loop
+    // refuses the gains instead of running into NaN.
+    let d = designed("aircraft", Strategy::Separated);
+    let s = scenario("aircraft-ch3.toml");
+    let e = FtcLoop::new(
+        &d.gains,
+        &s.plant.design_model(),
+        s.plant.spec(),
+        s.dt.as_secs_f64(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("unstable when sampled"), "{e}");
+}
+
+#[test]
+fn gains_for_another_plant_are_refused() {
+    let d = designed("motivating", Strategy::Separated);
+    let mut p = builtin("motivating").unwrap();
+    p.set_parameter(0, 0.05); // δ changes only the simulation, not the design model
+    let same = FtcLoop::new(&d.gains, &p.design_model(), p.spec(), 1e-4);
+    assert!(same.is_ok());
+    let other = builtin("dc-motor").unwrap();
+    let e = FtcLoop::new(&d.gains, &other.design_model(), other.spec(), 1e-4).unwrap_err();
+    assert!(e.to_string().contains("fingerprint"), "{e}");
+}

@@ -1,0 +1,138 @@
+//! The independent peer for every LMI the strategies solve: each solved problem of the
+//! nominal, separated, sequential and iterative designs (book examples and seeded random
+//! plants of 4 and 8 states) is exported to the neutral JSON form and re-solved by
+//! `scripts/peers/solve_lmi.py` with cvxpy + CLARABEL. Tolerances, by class (measured):
+//! - design problems (min γ, min Σβ, P1, P2) that both solvers solve to full accuracy:
+//!   1e-4 relative;
+//! - those that end `AlmostSolved`, or whose optimum lies on the boundary of a Lyapunov
+//!   variable's cone (positivity slack < 1e-5: the strict problem's infimum is not attained,
+//!   as for the min-γ syntheses that need unbounded gain, feasibility.md, or the
+//!   decoupling observers with γ* → 0): 2e-2 — the two solvers stop at different points
+//!   along the unbounded direction (measured 1e-4 … 1.4e-2 apart);
+//! - optima below the designs' γ floor (1e-2: observers that can decouple the disturbance
+//!   with unbounded gain, γ* → 0, whose value the design does not use): 5e-4 absolute;
+//! - the regularisation stages (maximise λ_min(V), minimise ‖X‖ at fixed γ): 1e-1. They
+//!   only condition the gains; their optima are flat (measured 1e-3 … 7e-2 apart, t ≈ 1e-2
+//!   against data of order 1e2) and no γ claim rests on their value.
+#![allow(non_snake_case)]
+
+mod common;
+
+use ftc_gateway::design::{design, DesignOptions, Strategy};
+use ftc_gateway::lmi::testbed::SeededRng;
+use nalgebra::DMatrix;
+use plants::design::DesignModel;
+use plants::models::builtin;
+
+fn random_plant(n: usize, seed: u64) -> DesignModel {
+    let mut rng = SeededRng::new(seed);
+    let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
+    let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.3;
+    let B = rng.normal_matrix(n, m);
+    let C = rng.normal_matrix(p, n);
+    let mut dm = DesignModel::linear(A, B.clone(), C);
+    dm.D = rng.normal_matrix(n, l) * 0.5;
+    dm.D2 = DMatrix::zeros(p, l);
+    dm.F = B.columns(0, 1).into_owned();
+    dm.fault_names = vec!["fa".into()];
+    dm.M = Some(DMatrix::identity(n, n) * 0.1);
+    dm.N = Some(DMatrix::identity(n, n) * 0.1);
+    dm
+}
+
+#[test]
+fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
+    let dir = common::scratch("strategy-peer");
+    let mut cases: Vec<(String, f64, f64)> = Vec::new();
+    let mut files = Vec::new();
+    let mut add = |label: String, d: &ftc_gateway::design::Design, max: usize| {
+        for (i, sp) in d.problems.iter().enumerate().take(max) {
+            let name = format!("{label}-{i:02}");
+            let path = dir.join(format!("{name}.json"));
+            std::fs::write(&path, sp.problem.to_json()).unwrap();
+            files.push(path);
+            let class = if sp.step.contains("regularised") {
+                1e-1
+            } else if sp.quality != ftc_gateway::lmi::Quality::Solved || sp.positivity_slack < 1e-5
+            {
+                2e-2
+            } else {
+                1e-4
+            };
+            cases.push((name, sp.objective, class));
+        }
+    };
+    let plants: Vec<(String, DesignModel)> = vec![
+        (
+            "motivating".into(),
+            builtin("motivating").unwrap().design_model(),
+        ),
+        (
+            "aircraft".into(),
+            builtin("aircraft").unwrap().design_model(),
+        ),
+        ("random4".into(), random_plant(4, 11)),
+        ("random8".into(), random_plant(8, 12)),
+    ];
+    for (name, dm) in &plants {
+        for s in [
+            Strategy::Nominal,
+            Strategy::Separated,
+            Strategy::Sequential,
+            Strategy::Iterative,
+        ] {
+            match design(dm, name, s, &DesignOptions::default()) {
+                // The iterative design: its first iterations (P1/P2) are enough.
+                Ok(d) => add(
+                    format!("{name}-{s}"),
+                    &d,
+                    if s == Strategy::Iterative { 10 } else { 12 },
+                ),
+                Err(e) => assert!(
+                    name == "motivating" && s == Strategy::Iterative || name.starts_with("random"),
+                    "{name} {s}: {e}"
+                ),
+            }
+        }
+    }
+    assert!(cases.len() >= 40, "only {} problems exported", cases.len());
+    let out = dir.join("result.json");
+    let mut args: Vec<&std::path::Path> = vec![
+        std::path::Path::new("--solvers"),
+        std::path::Path::new("CLARABEL"),
+        std::path::Path::new("--out"),
+        &out,
+    ];
+    args.extend(files.iter().map(|p| p.as_path()));
+    common::run_peer("solve_lmi.py", &args);
+    let res: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let mut checked = 0;
+    let mut failures = Vec::new();
+    let mut worst: (f64, String) = (0.0, String::new());
+    for (name, rust_obj, tol) in &cases {
+        let r = &res[name]["CLARABEL"];
+        let Some(peer) = r["objective"].as_f64() else {
+            panic!("{name}: cvxpy/CLARABEL did not solve it ({})", r["status"]);
+        };
+        let tol = *tol;
+        let e = common::rel(*rust_obj, peer);
+        if e > worst.0 {
+            worst = (e, name.clone());
+        }
+        // Objectives that are ~0 (a γ at its floor of a decoupling observer) compare absolutely.
+        let below_floor =
+            rust_obj.abs() < 1e-2 && peer.abs() < 1e-2 && (rust_obj - peer).abs() < 5e-4;
+        if !(e < tol || below_floor) {
+            failures.push(format!(
+                "{name}: Rust {rust_obj} vs cvxpy {peer} (rel {e:.2e}, tolerance {tol:.0e})"
+            ));
+        }
+        checked += 1;
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    eprintln!(
+        "{checked} strategy LMIs agree with cvxpy/CLARABEL; worst {:.2e} at {}",
+        worst.0, worst.1
+    );
+}
