@@ -8,6 +8,7 @@ pub mod app;
 pub mod certificate;
 pub mod design;
 pub mod gains;
+pub mod hil;
 pub mod lmi;
 pub mod plot;
 pub mod runtime;

@@ -1,8 +1,10 @@
 //! `ftc-gateway`: the FE/FTC gateway's command line.
 //!
-//! Commands: `plants` (list the built-in plants), `simulate` (run a scenario in-process and
-//! write a recording and a plot). Errors print their whole cause chain; bad configuration
-//! exits with code 2, other failures with 1.
+//! Commands: `plants` (list the built-in plants), `design` (gains for a strategy),
+//! `simulate` (run a scenario in-process and write a recording and a plot), `run` (the
+//! gateway on a MAVLink link: control, augment or monitor mode) and `demo` (emulator and
+//! gateway as two processes over loopback UDP, in lockstep). Errors print their whole
+//! cause chain; bad configuration exits with code 2, other failures with 1.
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
@@ -53,6 +55,29 @@ enum Command {
         #[arg(long)]
         export_dir: Option<PathBuf>,
     },
+    /// Run the gateway on a MAVLink 2 link: control, augment or monitor mode, lockstep or
+    /// real time, with tlog and loop-CSV recording.
+    Run(Box<RunCli>),
+    /// Start the plant emulator and the gateway as two processes on loopback UDP (the
+    /// default helicopter scenario, case 2: front-motor fault; the simultaneous strategy;
+    /// lockstep) and print a summary.
+    Demo {
+        /// Print the summary as JSON.
+        #[arg(long)]
+        json: bool,
+        /// Where the recordings go (default runs/demo).
+        #[arg(long)]
+        out_dir: Option<PathBuf>,
+        /// Busy-poll both sockets this many µs before sleeping (experimental; 0 = off).
+        #[arg(long, default_value_t = 0)]
+        spin_us: u64,
+        /// The plant-emulator binary (default: next to this one, or $FTC_EMULATOR).
+        #[arg(long, env = "FTC_EMULATOR")]
+        emulator: Option<PathBuf>,
+        /// Strategy (default: simultaneous, the chapter 9 design).
+        #[arg(long, default_value = "simultaneous")]
+        strategy: String,
+    },
     /// Run a scenario with a controller in the loop; write a CSV recording and an SVG plot.
     Simulate {
         /// Scenario file (TOML). Without it, the embedded default: wind-turbine benchmark
@@ -86,6 +111,41 @@ enum Command {
 
 fn run(cli: Cli) -> Result<()> {
     match cli.command {
+        Command::Run(r) => {
+            let json = r.json;
+            let args = r.into_args()?;
+            let report = app::run_cmd::run_blocking(&args)?;
+            let text = serde_json::to_string_pretty(&report)?;
+            match &args.summary {
+                Some(p) => std::fs::write(p, &text)
+                    .map_err(|e| anyhow::anyhow!("writing {}: {e}", p.display()))?,
+                None if json => println!("{text}"),
+                None => eprintln!(
+                    "ftc-gateway: {} measurements, {} commands, {} dropped, exit: {}",
+                    report.steps, report.stats.commands_sent, report.frames_dropped, report.exit
+                ),
+            }
+        }
+        Command::Demo {
+            json,
+            out_dir,
+            spin_us,
+            emulator,
+            strategy,
+        } => {
+            let opts = app::demo::DemoOptions {
+                out_dir,
+                spin_us,
+                emulator,
+                strategy,
+            };
+            let report = app::demo::demo(&opts)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{}", app::demo::render(&report));
+            }
+        }
         Command::Plants { json } => {
             let list = app::plants_cmd::listing();
             if json {
@@ -147,6 +207,186 @@ fn run(cli: Cli) -> Result<()> {
     Ok(())
 }
 
+/// `run` flags (settings override the config file and the scenario's `[gateway]`).
+#[derive(clap::Args)]
+struct RunCli {
+    /// Gateway config file (TOML; see the MAVLink section of the README).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Scenario file: the plant, its parameters and period, and its `[gateway]` table
+    /// (the gateway never uses the scenario's faults).
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Built-in plant or plant file (without --scenario).
+    #[arg(long)]
+    plant: Option<String>,
+    /// Control period in seconds (without --scenario; default: the plant's).
+    #[arg(long)]
+    dt_s: Option<f64>,
+    /// control, augment or monitor.
+    #[arg(long)]
+    mode: Option<String>,
+    /// lockstep or realtime.
+    #[arg(long)]
+    clock: Option<String>,
+    /// The plant's connection string (udpin:, udpout:, tcpin:, tcpout:, serial:PATH:BAUD).
+    #[arg(long)]
+    plant_link: Option<String>,
+    /// The real controller's connection string (augment, monitor).
+    #[arg(long)]
+    controller_link: Option<String>,
+    /// Design this strategy at start-up (cached in .cache/gains/).
+    #[arg(long)]
+    strategy: Option<String>,
+    /// Gains file written by `design`.
+    #[arg(long)]
+    gains: Option<PathBuf>,
+    /// Design options for --strategy (TOML).
+    #[arg(long)]
+    options: Option<PathBuf>,
+    /// Signal map (default: config/mavlink/<plant>.toml).
+    #[arg(long)]
+    signal_map: Option<PathBuf>,
+    /// Our MAVLink system id (default 245).
+    #[arg(long)]
+    system_id: Option<u8>,
+    /// Our component id (default 191).
+    #[arg(long)]
+    component_id: Option<u8>,
+    /// Accept plant traffic only from this system id.
+    #[arg(long)]
+    plant_system_id: Option<u8>,
+    /// Accept controller traffic only from this system id.
+    #[arg(long)]
+    controller_system_id: Option<u8>,
+    /// Send HIL actuator messages even to a plant without MAV_MODE_FLAG_HIL_ENABLED.
+    #[arg(long)]
+    allow_without_hil_flag: bool,
+    /// Failsafe action: hold, zero or neutral.
+    #[arg(long)]
+    failsafe: Option<String>,
+    /// Periods without data before the failsafe.
+    #[arg(long)]
+    timeout_periods: Option<u32>,
+    /// MAVLink 2 signing key (64 hex digits); also $FTC_SIGNING_KEY.
+    #[arg(long, env = "FTC_SIGNING_KEY", hide_env_values = true)]
+    signing_key: Option<String>,
+    /// With a key: accept unsigned frames too.
+    #[arg(long)]
+    allow_unsigned: bool,
+    /// Record every frame sent and received (.tlog).
+    #[arg(long)]
+    tlog: Option<PathBuf>,
+    /// Loop CSV (measurements, commands, estimates, failsafe state).
+    #[arg(long)]
+    csv: Option<PathBuf>,
+    /// Write every n-th loop row.
+    #[arg(long, default_value_t = 1)]
+    csv_every: u32,
+    /// Write the summary JSON here on exit.
+    #[arg(long)]
+    summary: Option<PathBuf>,
+    /// Write the bound addresses (JSON) here once listening.
+    #[arg(long)]
+    ready_file: Option<PathBuf>,
+    /// Busy-poll the plant socket this many µs before sleeping (lockstep speed).
+    #[arg(long, default_value_t = 0)]
+    spin_us: u64,
+    /// Stop after this many measurements.
+    #[arg(long)]
+    max_steps: Option<u64>,
+    /// Stop after this many seconds without plant data (once data has flowed).
+    #[arg(long)]
+    idle_exit_s: Option<f64>,
+    /// Print the summary as JSON on exit.
+    #[arg(long)]
+    json: bool,
+}
+
+impl RunCli {
+    fn into_args(self) -> Result<app::run_cmd::RunArgs> {
+        use ftc_gateway::hil::config::{
+            FailsafeFile, GatewayConfigError, GatewayFile, SigningFile,
+        };
+        let bad = |key: &str, message: String| GatewayConfigError {
+            file: PathBuf::from("<command line>"),
+            key: key.into(),
+            message,
+        };
+        let mode = match &self.mode {
+            Some(m) => Some(ftc_gateway::hil::Mode::parse(m).ok_or_else(|| {
+                bad(
+                    "--mode",
+                    format!("`{m}` is not control, augment or monitor"),
+                )
+            })?),
+            None => None,
+        };
+        let clock = match self.clock.as_deref() {
+            None => None,
+            Some("lockstep") => Some(ftc_gateway::hil::ClockMode::Lockstep),
+            Some("realtime") => Some(ftc_gateway::hil::ClockMode::Realtime),
+            Some(c) => {
+                return Err(bad("--clock", format!("`{c}` is not lockstep or realtime")).into())
+            }
+        };
+        let action = match self.failsafe.as_deref() {
+            None => None,
+            Some("hold") => Some(ftc_gateway::hil::failsafe::FailsafeAction::Hold),
+            Some("zero") => Some(ftc_gateway::hil::failsafe::FailsafeAction::Zero),
+            Some("neutral") => Some(ftc_gateway::hil::failsafe::FailsafeAction::Neutral),
+            Some(a) => {
+                return Err(bad("--failsafe", format!("`{a}` is not hold, zero or neutral")).into())
+            }
+        };
+        let path = |p: Option<PathBuf>| p.map(|p| p.display().to_string());
+        let overrides = GatewayFile {
+            mode,
+            clock,
+            signal_map: path(self.signal_map),
+            strategy: self.strategy,
+            gains: path(self.gains),
+            design_options: path(self.options),
+            plant_link: self.plant_link,
+            controller_link: self.controller_link,
+            system_id: self.system_id,
+            component_id: self.component_id,
+            plant_system_id: self.plant_system_id,
+            plant_component_id: None,
+            controller_system_id: self.controller_system_id,
+            allow_without_hil_flag: self.allow_without_hil_flag.then_some(true),
+            heartbeat_hz: None,
+            failsafe: FailsafeFile {
+                timeout_periods: self.timeout_periods,
+                action,
+                neutral: Default::default(),
+            },
+            thresholds: Vec::new(),
+            signing: self.signing_key.map(|k| SigningFile {
+                key: Some(k),
+                key_file: None,
+                link_id: None,
+                allow_unsigned: self.allow_unsigned,
+            }),
+        };
+        Ok(app::run_cmd::RunArgs {
+            config: self.config,
+            scenario: self.scenario,
+            plant: self.plant,
+            dt_s: self.dt_s,
+            overrides,
+            tlog: self.tlog,
+            csv: self.csv,
+            csv_every: self.csv_every,
+            summary: self.summary,
+            ready_file: self.ready_file,
+            spin_us: self.spin_us,
+            max_steps: self.max_steps,
+            idle_exit_s: self.idle_exit_s,
+        })
+    }
+}
+
 fn main() {
     let cli = Cli::parse();
     tracing_subscriber::fmt()
@@ -157,9 +397,14 @@ fn main() {
         .init();
     if let Err(e) = run(cli) {
         eprintln!("error: {e:#}");
-        let config = e
-            .chain()
-            .any(|c| c.downcast_ref::<plants::error::ConfigError>().is_some());
+        let config = e.chain().any(|c| {
+            c.downcast_ref::<plants::error::ConfigError>().is_some()
+                || c.downcast_ref::<ftc_gateway::hil::config::GatewayConfigError>()
+                    .is_some()
+                || c.downcast_ref::<bus::signal_map::MapError>().is_some()
+                || c.downcast_ref::<bus::transport::EndpointError>().is_some()
+                || c.downcast_ref::<bus::signing::KeyError>().is_some()
+        });
         std::process::exit(if config { 2 } else { 1 });
     }
 }

@@ -515,6 +515,47 @@ impl FaultSet {
         &self.faults
     }
 
+    /// Add a fault at run time (the emulator's MAV_CMD_INJECT_FAILURE). This allocates;
+    /// applying the set afterwards does not. Returns the fault's index.
+    pub fn push(&mut self, fault: Fault) -> usize {
+        self.faults.push(fault);
+        self.latched.push(None);
+        self.regroup();
+        self.faults.len() - 1
+    }
+
+    /// Remove the faults from index `from` on for which `remove` is true (run-time
+    /// faults are cleared this way, scenario faults before `from` stay); returns how many.
+    pub fn remove_from(&mut self, from: usize, mut remove: impl FnMut(&Fault) -> bool) -> usize {
+        let before = self.faults.len();
+        let mut i = from;
+        while i < self.faults.len() {
+            if remove(&self.faults[i]) {
+                self.faults.remove(i);
+                self.latched.remove(i);
+            } else {
+                i += 1;
+            }
+        }
+        self.regroup();
+        before - self.faults.len()
+    }
+
+    fn regroup(&mut self) {
+        self.actuator.clear();
+        self.channel.clear();
+        self.sensor.clear();
+        self.component.clear();
+        for (i, f) in self.faults.iter().enumerate() {
+            match f.target {
+                Target::Channel(_) => self.channel.push(i),
+                Target::Input(_) => self.actuator.push(i),
+                Target::Output(_) => self.sensor.push(i),
+                Target::Parameters => self.component.push(i),
+            }
+        }
+    }
+
     /// Whether there are component faults.
     pub fn has_component_faults(&self) -> bool {
         !self.component.is_empty()
@@ -852,6 +893,35 @@ mod tests {
             .validate(s, 0, &ctx())
             .unwrap_err();
         assert_eq!(e.0, "shape.omega_rad_s");
+    }
+
+    #[test]
+    fn faults_added_at_run_time_apply_and_can_be_removed() {
+        let heli = builtin("helicopter").unwrap();
+        let scenario = spec_of(
+            "kind='actuator-offset'\ntarget='back_motor_v'\nshape={kind='constant', value=1}",
+        )
+        .validate(heli.spec(), 0, &ctx())
+        .unwrap();
+        let mut set = FaultSet::new(vec![scenario]);
+        let lim = [(-12.0, 12.0); 2];
+        let (mut u, mut sat) = ([0.0; 2], [false; 2]);
+        let stuck = Fault {
+            name: "injected".into(),
+            target: Target::Input(0),
+            window: Window {
+                start_s: 0.5,
+                end_s: f64::INFINITY,
+            },
+            effect: Effect::Stuck(Some(2.0)),
+        };
+        assert_eq!(set.push(stuck), 1);
+        set.apply_actuators(1.0, 0.0, &[5.0, 5.0], &lim, &mut lim.clone(), &mut u, &mut sat);
+        assert_eq!(u, [2.0, 6.0]);
+        assert_eq!(set.remove_from(1, |f| f.target == Target::Input(0)), 1);
+        assert_eq!(set.remove_from(1, |_| true), 0, "scenario faults stay");
+        set.apply_actuators(1.0, 0.0, &[5.0, 5.0], &lim, &mut lim.clone(), &mut u, &mut sat);
+        assert_eq!(u, [5.0, 6.0]);
     }
 
     #[test]

@@ -3,6 +3,8 @@
 #![warn(missing_docs)]
 
 pub mod design;
+#[cfg(feature = "emulator")]
+pub mod emulator;
 pub mod error;
 pub mod fault;
 pub mod integrate;

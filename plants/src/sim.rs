@@ -276,6 +276,42 @@ impl Simulator {
         &self.channels
     }
 
+    /// Add a fault at run time (MAV_CMD_INJECT_FAILURE in the emulator): it acts from the
+    /// next `actuate`/`measure` on, per its window. Allocates here only; stepping stays
+    /// allocation-free. Component faults cannot be injected (their parameter tracking is
+    /// fixed when the run starts) and are refused with `Err`.
+    pub fn inject(&mut self, fault: crate::fault::Fault) -> Result<usize, crate::fault::Fault> {
+        if matches!(fault.target, crate::fault::Target::Parameters) {
+            return Err(fault);
+        }
+        if let crate::fault::Target::Output(i) = fault.target {
+            if !self.sensor_fault_outputs.contains(&i) {
+                self.sensor_fault_outputs.push(i);
+                self.sensor_fault_outputs.sort_unstable();
+            }
+        }
+        Ok(self.faults.push(fault))
+    }
+
+    /// Remove the faults added by [`Simulator::inject`] that act on `target` (all of
+    /// them for `None`); returns how many. Scenario faults stay.
+    pub fn clear_injected(&mut self, target: Option<crate::fault::Target>) -> usize {
+        let from = self.scenario.faults.len();
+        self.faults
+            .remove_from(from, |f| target.is_none_or(|t| f.target == t))
+    }
+
+    /// All faults acting now (scenario and injected).
+    pub fn faults(&self) -> &[crate::fault::Fault] {
+        self.faults.faults()
+    }
+
+    /// Record a `fault:sensor:` column for every output, so that a recording started
+    /// before run-time sensor faults are injected still has their columns.
+    pub fn track_all_sensor_faults(&mut self) {
+        self.sensor_fault_outputs = (0..self.y.len()).collect();
+    }
+
     fn update_params(&mut self, t: f64) {
         if !self.params_live {
             return;
@@ -457,7 +493,9 @@ impl Simulator {
         c
     }
 
-    fn record_row(&self, row: &mut Vec<f64>, ctrl: &[f64]) {
+    /// One recording row (the layout of [`Simulator::columns`]) for the current period,
+    /// after `actuate` and before `integrate`.
+    pub fn record_row(&self, row: &mut Vec<f64>, ctrl: &[f64]) {
         row.clear();
         row.push(self.now().as_secs_f64());
         row.extend_from_slice(&self.u_cmd);

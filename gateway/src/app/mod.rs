@@ -1,8 +1,10 @@
 //! The commands of the `ftc-gateway` binary, as library functions the binary (and the
 //! end-to-end tests) call. IO lives here: files, the terminal, signals.
 
+pub mod demo;
 pub mod design_cmd;
 pub mod plants_cmd;
+pub mod run_cmd;
 pub mod simulate;
 
 use std::sync::atomic::{AtomicBool, Ordering};

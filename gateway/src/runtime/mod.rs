@@ -5,10 +5,12 @@
 //! No IO and no clock: the loop is driven through [`plants::plant::Controller::step`]
 //! with `now` and the measurement, by the simulator, the emulator link or a test.
 
+pub mod augment;
 pub mod ftc_loop;
 pub mod nonlinear_loop;
 pub mod observer;
 
+pub use augment::AugmentLoop;
 pub use ftc_loop::FtcLoop;
 pub use nonlinear_loop::NonlinearFtcLoop;
 pub use observer::LinearObserver;

@@ -1,0 +1,258 @@
+//! Clocks and timing statistics.
+//!
+//! - [`LockstepClock`]: virtual time advanced by the lockstep protocol (the emulator's
+//!   measurement carries `time_usec`; the gateway adopts it, as PX4 sets its clock from
+//!   `HIL_SENSOR.time_usec`). Integer nanoseconds, so runs are bit-exact.
+//! - [`DeadlineStats`]: jitter and overruns of a fixed-rate loop on the wall clock
+//!   (scheduled vs actual tick times) — the real-time emulator and gateway report them.
+//! - [`Histogram`]: fixed-bucket latency histogram (1 µs buckets to 10 ms), p50/p99
+//!   without allocation per sample.
+//! - [`MonotonicClock`]: the one wall-clock read, for the binaries' edges.
+
+use serde::Serialize;
+
+/// Virtual time, advanced only by the protocol.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct LockstepClock {
+    now_ns: u64,
+    started: bool,
+}
+
+/// What a new timestamp means for the lockstep clock.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Tick {
+    /// Time moved forward (or the first timestamp set the clock).
+    Advanced,
+    /// The same time again (a resent measurement).
+    Repeated,
+    /// Time went backwards (stale or reordered): ignore the message.
+    Stale,
+}
+
+impl LockstepClock {
+    /// A clock that has not been set.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Current virtual time, ns.
+    pub fn now_ns(&self) -> u64 {
+        self.now_ns
+    }
+
+    /// Whether a timestamp has set the clock.
+    pub fn started(&self) -> bool {
+        self.started
+    }
+
+    /// Adopt a message's time (µs).
+    pub fn observe_us(&mut self, time_usec: u64) -> Tick {
+        let t = time_usec.saturating_mul(1000);
+        if !self.started {
+            self.started = true;
+            self.now_ns = t;
+            return Tick::Advanced;
+        }
+        match t.cmp(&self.now_ns) {
+            std::cmp::Ordering::Greater => {
+                self.now_ns = t;
+                Tick::Advanced
+            }
+            std::cmp::Ordering::Equal => Tick::Repeated,
+            std::cmp::Ordering::Less => Tick::Stale,
+        }
+    }
+}
+
+/// Fixed-bucket latency histogram: 1 µs buckets up to 10 ms, one overflow bucket.
+#[derive(Clone, Debug)]
+pub struct Histogram {
+    buckets: Box<[u64; 10_001]>,
+    count: u64,
+    sum_ns: u128,
+    max_ns: u64,
+}
+
+impl Default for Histogram {
+    fn default() -> Self {
+        Histogram {
+            buckets: Box::new([0; 10_001]),
+            count: 0,
+            sum_ns: 0,
+            max_ns: 0,
+        }
+    }
+}
+
+/// Summary of a histogram, in microseconds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct LatencySummary {
+    /// Samples.
+    pub count: u64,
+    /// Mean, µs.
+    pub mean_us: f64,
+    /// Median, µs (bucket upper edge).
+    pub p50_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+    /// Maximum, µs.
+    pub max_us: f64,
+}
+
+impl Histogram {
+    /// Record a duration.
+    pub fn record_ns(&mut self, ns: u64) {
+        let b = ((ns / 1000) as usize).min(10_000);
+        self.buckets[b] += 1;
+        self.count += 1;
+        self.sum_ns += ns as u128;
+        self.max_ns = self.max_ns.max(ns);
+    }
+
+    /// The `q`-quantile (0..1) in µs (upper edge of its bucket).
+    pub fn quantile_us(&self, q: f64) -> f64 {
+        if self.count == 0 {
+            return 0.0;
+        }
+        let want = ((q * self.count as f64).ceil() as u64).max(1);
+        let mut acc = 0;
+        for (i, c) in self.buckets.iter().enumerate() {
+            acc += c;
+            if acc >= want {
+                return if i == 10_000 {
+                    self.max_ns as f64 / 1000.0
+                } else {
+                    (i + 1) as f64
+                };
+            }
+        }
+        self.max_ns as f64 / 1000.0
+    }
+
+    /// Count, mean, p50, p99, max.
+    pub fn summary(&self) -> LatencySummary {
+        LatencySummary {
+            count: self.count,
+            mean_us: if self.count == 0 {
+                0.0
+            } else {
+                self.sum_ns as f64 / self.count as f64 / 1000.0
+            },
+            p50_us: self.quantile_us(0.5),
+            p99_us: self.quantile_us(0.99),
+            max_us: self.max_ns as f64 / 1000.0,
+        }
+    }
+}
+
+/// Jitter and overruns of a fixed-rate loop.
+#[derive(Clone, Debug, Default)]
+pub struct DeadlineStats {
+    period_ns: u64,
+    jitter: Histogram,
+    /// Ticks seen.
+    pub ticks: u64,
+    /// Ticks that started more than one period late.
+    pub overruns: u64,
+}
+
+/// Summary of deadline statistics.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
+pub struct DeadlineSummary {
+    /// Period, µs.
+    pub period_us: f64,
+    /// Ticks.
+    pub ticks: u64,
+    /// Ticks more than one period late.
+    pub overruns: u64,
+    /// Lateness of the ticks (actual − scheduled).
+    pub jitter: LatencySummary,
+}
+
+impl DeadlineStats {
+    /// Statistics for a loop of period `period_ns`.
+    pub fn new(period_ns: u64) -> Self {
+        DeadlineStats {
+            period_ns,
+            ..Default::default()
+        }
+    }
+
+    /// A tick scheduled at `scheduled_ns` ran at `actual_ns`.
+    pub fn record(&mut self, scheduled_ns: u64, actual_ns: u64) {
+        let late = actual_ns.saturating_sub(scheduled_ns);
+        self.jitter.record_ns(late);
+        self.ticks += 1;
+        if late > self.period_ns {
+            self.overruns += 1;
+        }
+    }
+
+    /// The summary.
+    pub fn summary(&self) -> DeadlineSummary {
+        DeadlineSummary {
+            period_us: self.period_ns as f64 / 1000.0,
+            ticks: self.ticks,
+            overruns: self.overruns,
+            jitter: self.jitter.summary(),
+        }
+    }
+}
+
+/// Monotonic nanoseconds since the clock was made (edge only).
+#[derive(Clone, Copy, Debug)]
+pub struct MonotonicClock(std::time::Instant);
+
+impl Default for MonotonicClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl MonotonicClock {
+    /// Start now.
+    pub fn new() -> Self {
+        MonotonicClock(std::time::Instant::now())
+    }
+
+    /// Nanoseconds since start.
+    pub fn now_ns(&self) -> u64 {
+        self.0.elapsed().as_nanos() as u64
+    }
+
+    /// The `Instant` at `ns` after start.
+    pub fn instant_at(&self, ns: u64) -> std::time::Instant {
+        self.0 + std::time::Duration::from_nanos(ns)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lockstep_clock_adopts_message_time() {
+        let mut c = LockstepClock::new();
+        assert_eq!(c.observe_us(1000), Tick::Advanced);
+        assert_eq!(c.now_ns(), 1_000_000);
+        assert_eq!(c.observe_us(1000), Tick::Repeated);
+        assert_eq!(c.observe_us(999), Tick::Stale);
+        assert_eq!(c.observe_us(2000), Tick::Advanced);
+    }
+
+    #[test]
+    fn histogram_quantiles_and_overruns() {
+        let mut h = Histogram::default();
+        for us in 1..=100u64 {
+            h.record_ns(us * 1000 - 500);
+        }
+        assert_eq!(h.quantile_us(0.5), 50.0);
+        assert_eq!(h.quantile_us(0.99), 99.0);
+        h.record_ns(50_000_000);
+        assert_eq!(h.summary().max_us, 50_000.0);
+        let mut d = DeadlineStats::new(1_000_000);
+        d.record(0, 10_000);
+        d.record(1_000_000, 2_500_000);
+        assert_eq!((d.ticks, d.overruns), (2, 1));
+    }
+}

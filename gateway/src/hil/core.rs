@@ -1,0 +1,851 @@
+//! The gateway's protocol core, sans-IO (quinn-proto style): decoded messages come in
+//! through `handle_plant`/`handle_controller` with the monotonic `now_ns`, timers through
+//! `handle_timeout`, and frames to send are pulled with `poll_transmit`; `poll_timeout`
+//! says when to call again without input. The shell in `app::run_cmd` owns the sockets.
+//!
+//! Per measurement (the signal map's message, e.g. HIL_STATE_QUATERNION), in each mode:
+//! - **control**: y → the FE/FTC loop → u, clamped to the plant's limits (the last stage,
+//!   which no law can skip) → HIL_ACTUATOR_CONTROLS with the measurement's `time_usec`
+//!   and the LOCKSTEP flag in lockstep;
+//! - **augment**: y → the observer's estimate; the measurement frame is forwarded
+//!   unchanged to the real controller, whose HIL_ACTUATOR_CONTROLS is the baseline:
+//!   u = u_baseline + K_f f̂ goes to the plant and drives the observer. Every other frame
+//!   is forwarded both ways untouched (a router that rewrites one message);
+//! - **monitor**: y → the estimate; the controller's command (seen on its link) drives the
+//!   observer; nothing is ever sent to actuators.
+//!
+//! Estimates go out as NAMED_VALUE_FLOAT (names from the signal map's `[publish]`, else
+//! `xhat<i>`/`fhat<i>`) every `publish.every` measurements, with `time_boot_ms` = sim time;
+//! threshold crossings (with hysteresis) and link events as STATUSTEXT. A repeated
+//! measurement (the emulator's lockstep resend) is answered from the cache, not stepped
+//! again; an older one is dropped. Link health: no measurement for `timeout_periods`
+//! periods → failsafe (control: hold/zero/neutral, sent every period; augment: the
+//! baseline passes through without compensation); no baseline in augment → the failsafe
+//! command on each measurement. HIL actuator messages go only to a plant whose HEARTBEAT
+//! has MAV_MODE_FLAG_HIL_ENABLED, unless the config allows otherwise.
+
+use super::config::{ClockMode, GatewayConfig, Mode};
+use super::failsafe::{Failsafe, Transition};
+use super::threshold::{Crossing, Threshold};
+use crate::runtime::AugmentLoop;
+use bus::clock::{LockstepClock, Tick};
+use bus::codec::{Encoder, Frame, MAX_FRAME};
+use bus::common::*;
+use bus::health::{HeartbeatWatch, LinkHealth, LinkState};
+use bus::mavlink::Message;
+use bus::signal_map::{CommandMeta, ResolvedMap};
+use plants::plant::Controller;
+use plants::spec::PlantSpec;
+use plants::time::SimTime;
+use serde::Serialize;
+use std::collections::VecDeque;
+
+/// Which link a frame belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum LinkId {
+    /// The plant (emulator or HIL rig).
+    Plant,
+    /// The real controller (augment, monitor).
+    Controller,
+}
+
+/// A frame to send.
+#[derive(Clone, Debug)]
+pub struct Outgoing {
+    /// Where.
+    pub link: LinkId,
+    /// Length.
+    pub len: usize,
+    /// Bytes.
+    pub buf: [u8; MAX_FRAME],
+    /// Whether it is an actuator command (for latency statistics).
+    pub is_command: bool,
+}
+
+/// The law the gateway runs.
+pub enum Law {
+    /// Control mode: the FE/FTC loop.
+    Control(Box<dyn Controller>),
+    /// Augment/monitor: the observer driven by the applied command.
+    Fe(AugmentLoop),
+}
+
+/// What the core counted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct GatewayStats {
+    /// Measurements processed (control periods).
+    pub measurements: u64,
+    /// Actuator commands sent to the plant.
+    pub commands_sent: u64,
+    /// Repeated measurements answered from the cache.
+    pub duplicates: u64,
+    /// Measurements older than the last one (dropped).
+    pub stale: u64,
+    /// Messages with NaN/inf mapped values (dropped).
+    pub invalid_values: u64,
+    /// Frames from systems/components not accepted (dropped).
+    pub wrong_source: u64,
+    /// Commands not sent because the plant's HEARTBEAT lacks HIL_ENABLED.
+    pub refused_no_hil: u64,
+    /// Baseline commands received (augment).
+    pub baselines: u64,
+    /// Baselines for another period (dropped).
+    pub stale_baselines: u64,
+    /// Frames forwarded unchanged between the links (augment).
+    pub forwarded: u64,
+    /// NAMED_VALUE_FLOAT messages sent.
+    pub published: u64,
+    /// STATUSTEXT messages sent.
+    pub statustexts: u64,
+    /// Commands changed by the final saturation stage.
+    pub saturated_commands: u64,
+    /// Failsafe commands sent.
+    pub failsafe_commands: u64,
+}
+
+/// Everything the core needs, built by the app from config, gains and the signal map.
+pub struct CoreSetup {
+    /// Settings.
+    pub cfg: GatewayConfig,
+    /// The signal map bound to the plant.
+    pub map: ResolvedMap,
+    /// The plant's interface (names, limits).
+    pub spec: PlantSpec,
+    /// Control period, ns.
+    pub dt_ns: u64,
+    /// The law.
+    pub law: Law,
+    /// NAMED_VALUE_FLOAT names by estimate signal (from the signal map).
+    pub publish_names: std::collections::BTreeMap<String, String>,
+    /// Publish every n-th measurement.
+    pub publish_every: u32,
+    /// Our encoder (ids, signing).
+    pub encoder: Encoder,
+}
+
+/// The core.
+pub struct GatewayCore {
+    cfg: GatewayConfig,
+    map: ResolvedMap,
+    limits: Vec<(f64, f64)>,
+    dt_ns: u64,
+    law: Law,
+    signal_names: Vec<String>,
+    est: Vec<f64>,
+    publish: Vec<(usize, CharArrayName)>,
+    publish_every: u32,
+    thresholds: Vec<Threshold>,
+    enc: Encoder,
+    outbox: VecDeque<Outgoing>,
+    clock: LockstepClock,
+    y: Vec<f64>,
+    u: Vec<f64>,
+    u_base: Vec<f64>,
+    comp: Vec<f64>,
+    last_applied: Vec<f64>,
+    last_time_usec: u64,
+    pending: Option<u64>,
+    answered: bool,
+    last_meas: Vec<u8>,
+    cmd_msg: MavMessage,
+    plant_data: LinkHealth,
+    controller_data: LinkHealth,
+    plant_hb: HeartbeatWatch,
+    controller_hb: HeartbeatWatch,
+    plant_failsafe: Failsafe,
+    controller_failsafe: Failsafe,
+    next_heartbeat_ns: u64,
+    next_failsafe_ns: u64,
+    hil_warned: bool,
+    row: Vec<f64>,
+    row_ready: bool,
+    /// What was counted.
+    pub stats: GatewayStats,
+    /// STATUSTEXT messages sent (first 1000), for the report.
+    pub announcements: Vec<String>,
+}
+
+type CharArrayName = String;
+
+impl GatewayCore {
+    /// A core ready for the first measurement.
+    pub fn new(s: CoreSetup) -> GatewayCore {
+        let m = s.spec.inputs.len();
+        let p = s.spec.outputs.len();
+        let signal_names = match &s.law {
+            Law::Control(c) => c.signal_names(),
+            Law::Fe(f) => f.signal_names().to_vec(),
+        };
+        let (mut xi, mut fi) = (0, 0);
+        let publish = signal_names
+            .iter()
+            .enumerate()
+            .filter(|(_, n)| n.starts_with("estimate:"))
+            .map(|(i, n)| {
+                let name = s.publish_names.get(n).cloned().unwrap_or_else(|| {
+                    if n.starts_with("estimate:fault:") {
+                        fi += 1;
+                        format!("fhat{}", fi - 1)
+                    } else {
+                        xi += 1;
+                        format!("xhat{}", xi - 1)
+                    }
+                });
+                (i, name)
+            })
+            .collect();
+        let thresholds = s
+            .cfg
+            .thresholds
+            .iter()
+            .filter_map(|t| {
+                let sig = format!("estimate:{}", t.estimate);
+                let idx = signal_names.iter().position(|n| *n == sig)?;
+                Some(Threshold::new(
+                    t.estimate.clone(),
+                    idx,
+                    t.raise,
+                    t.clear.unwrap_or(t.raise / 2.0),
+                    t.hold_periods.unwrap_or(1),
+                ))
+            })
+            .collect();
+        let neutral: Vec<f64> = s
+            .spec
+            .inputs
+            .iter()
+            .map(|i| s.cfg.neutral.get(&i.name).copied().unwrap_or(0.0))
+            .collect();
+        let timeout = (s.cfg.timeout_periods as u64 * s.dt_ns).max(20_000_000);
+        let limits = s
+            .spec
+            .inputs
+            .iter()
+            .map(|i| {
+                (
+                    i.min.unwrap_or(f64::NEG_INFINITY),
+                    i.max.unwrap_or(f64::INFINITY),
+                )
+            })
+            .collect();
+        let nsig = signal_names.len();
+        let ncols = 1 + p + 3 * m + nsig + 2;
+        GatewayCore {
+            limits,
+            dt_ns: s.dt_ns,
+            law: s.law,
+            est: vec![0.0; nsig],
+            signal_names,
+            publish,
+            publish_every: s.publish_every.max(1),
+            thresholds,
+            enc: s.encoder,
+            outbox: VecDeque::with_capacity(256),
+            clock: LockstepClock::new(),
+            y: vec![f64::NAN; p],
+            u: vec![0.0; m],
+            u_base: vec![0.0; m],
+            comp: vec![0.0; m],
+            last_applied: vec![0.0; m],
+            last_time_usec: 0,
+            pending: None,
+            answered: false,
+            last_meas: Vec::with_capacity(MAX_FRAME),
+            cmd_msg: bus::signal_map::MessageKind::HilActuatorControls.empty(),
+            plant_data: LinkHealth::new(timeout),
+            controller_data: LinkHealth::new(timeout),
+            plant_hb: HeartbeatWatch::new(1_000_000_000, 5),
+            controller_hb: HeartbeatWatch::new(1_000_000_000, 5),
+            plant_failsafe: Failsafe::new(s.cfg.failsafe, neutral.clone()),
+            controller_failsafe: Failsafe::new(s.cfg.failsafe, neutral),
+            next_heartbeat_ns: 0,
+            next_failsafe_ns: u64::MAX,
+            hil_warned: false,
+            row: Vec::with_capacity(ncols),
+            row_ready: false,
+            stats: GatewayStats::default(),
+            announcements: Vec::new(),
+            map: s.map,
+            cfg: s.cfg,
+        }
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> Mode {
+        self.cfg.mode
+    }
+
+    /// Names of the loop's signals (estimates first).
+    pub fn signal_names(&self) -> &[String] {
+        &self.signal_names
+    }
+
+    /// The NAMED_VALUE_FLOAT names, by signal.
+    pub fn publish_names(&self) -> Vec<(String, String)> {
+        self.publish
+            .iter()
+            .map(|(i, n)| (self.signal_names[*i].clone(), n.clone()))
+            .collect()
+    }
+
+    /// Failsafe counters: (plant entries, plant recoveries, controller entries, recoveries).
+    pub fn failsafe_counts(&self) -> (u64, u64, u64, u64) {
+        (
+            self.plant_failsafe.entries,
+            self.plant_failsafe.recoveries,
+            self.controller_failsafe.entries,
+            self.controller_failsafe.recoveries,
+        )
+    }
+
+    /// Whether a failsafe is active now.
+    pub fn in_failsafe(&self) -> bool {
+        self.plant_failsafe.is_active() || self.controller_failsafe.is_active()
+    }
+
+    /// The plant's heartbeat, if seen.
+    pub fn plant_peer(&self) -> Option<bus::health::PeerInfo> {
+        self.plant_hb.peer()
+    }
+
+    /// Column names of the loop CSV rows.
+    pub fn columns(&self, spec: &PlantSpec) -> Vec<String> {
+        let mut c = vec!["t_s".to_string()];
+        c.extend(spec.outputs.iter().map(|s| format!("y:{}", s.name)));
+        c.extend(spec.inputs.iter().map(|s| format!("base:{}", s.name)));
+        c.extend(spec.inputs.iter().map(|s| format!("comp:{}", s.name)));
+        c.extend(spec.inputs.iter().map(|s| format!("u:{}", s.name)));
+        c.extend(self.signal_names.iter().map(|s| format!("ctrl:{s}")));
+        c.push("failsafe".into());
+        c.push("plant_link_up".into());
+        c
+    }
+
+    /// The row of the period just completed, once (then `None` until the next).
+    pub fn take_row(&mut self) -> Option<&[f64]> {
+        if !self.row_ready {
+            return None;
+        }
+        self.row_ready = false;
+        Some(&self.row)
+    }
+
+    /// The next frame to send.
+    pub fn poll_transmit(&mut self) -> Option<Outgoing> {
+        self.outbox.pop_front()
+    }
+
+    /// When to call [`GatewayCore::handle_timeout`] next (monotonic ns).
+    pub fn poll_timeout(&self) -> u64 {
+        let mut t = self.next_heartbeat_ns.min(self.next_failsafe_ns);
+        for d in [
+            self.plant_data.poll_timeout(),
+            self.controller_data.poll_timeout(),
+        ]
+        .into_iter()
+        .flatten()
+        {
+            t = t.min(d);
+        }
+        t
+    }
+
+    fn queue(&mut self, link: LinkId, msg: &MavMessage, ts: u64, is_command: bool) {
+        let mut o = Outgoing {
+            link,
+            len: 0,
+            buf: [0; MAX_FRAME],
+            is_command,
+        };
+        o.len = self.enc.encode(msg, ts, &mut o.buf);
+        if self.outbox.len() < 4096 {
+            self.outbox.push_back(o);
+        }
+    }
+
+    fn queue_raw(&mut self, link: LinkId, raw: &[u8]) {
+        let mut o = Outgoing {
+            link,
+            len: raw.len(),
+            buf: [0; MAX_FRAME],
+            is_command: false,
+        };
+        o.buf[..raw.len()].copy_from_slice(raw);
+        self.stats.forwarded += 1;
+        if self.outbox.len() < 4096 {
+            self.outbox.push_back(o);
+        }
+    }
+
+    fn links(&self) -> &'static [LinkId] {
+        if self.cfg.mode == Mode::Control {
+            &[LinkId::Plant]
+        } else {
+            &[LinkId::Plant, LinkId::Controller]
+        }
+    }
+
+    fn announce(&mut self, severity: MavSeverity, text: &str, ts: u64) {
+        tracing::info!(target: "ftc_gateway::hil", "{text}");
+        let t: String = text.chars().take(50).collect();
+        let msg = MavMessage::STATUSTEXT(STATUSTEXT_DATA {
+            severity,
+            text: t.as_str().into(),
+        });
+        for &l in self.links() {
+            self.queue(l, &msg, ts, false);
+            self.stats.statustexts += 1;
+        }
+        if self.announcements.len() < 1000 {
+            self.announcements.push(text.to_string());
+        }
+    }
+
+    fn heartbeat(&mut self, ts: u64) {
+        let mut mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if self.cfg.mode != Mode::Monitor {
+            mode |=
+                MavModeFlag::MAV_MODE_FLAG_HIL_ENABLED | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED;
+        }
+        let msg = MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            custom_mode: self.cfg.mode as u32,
+            mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+            autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+            base_mode: mode,
+            system_status: if self.in_failsafe() {
+                MavState::MAV_STATE_CRITICAL
+            } else {
+                MavState::MAV_STATE_ACTIVE
+            },
+            mavlink_version: 3,
+        });
+        for &l in self.links() {
+            self.queue(l, &msg, ts, false);
+        }
+    }
+
+    /// Timers: heartbeats, link timeouts, failsafe commands.
+    pub fn handle_timeout(&mut self, now_ns: u64, ts: u64) {
+        if now_ns >= self.next_heartbeat_ns {
+            self.heartbeat(ts);
+            self.next_heartbeat_ns = now_ns + self.cfg.heartbeat_period_ns;
+        }
+        if let Some(e) = self.plant_data.poll(now_ns) {
+            self.plant_event(e, now_ns, ts);
+        }
+        if self.cfg.mode == Mode::Augment {
+            if let Some(e) = self.controller_data.poll(now_ns) {
+                self.controller_event(e, ts);
+            }
+        }
+        for e in [self.plant_hb.poll(now_ns), self.controller_hb.poll(now_ns)]
+            .into_iter()
+            .flatten()
+        {
+            if let bus::health::HealthEvent::Lost { silent_ns } = e {
+                self.announce(
+                    MavSeverity::MAV_SEVERITY_WARNING,
+                    &format!(
+                        "FTC: peer heartbeat lost ({:.1} s)",
+                        silent_ns as f64 * 1e-9
+                    ),
+                    ts,
+                );
+            }
+        }
+        if self.plant_failsafe.is_active()
+            && self.cfg.mode == Mode::Control
+            && now_ns >= self.next_failsafe_ns
+        {
+            // Keep commanding the failsafe value at the control rate.
+            let mut u = std::mem::take(&mut self.u);
+            self.plant_failsafe.command(&self.last_applied, &mut u);
+            self.last_time_usec += self.dt_ns / 1000;
+            self.send_command(self.last_time_usec, &u, ts, true);
+            self.u = u;
+            self.next_failsafe_ns = now_ns + self.dt_ns;
+        }
+    }
+
+    fn plant_event(&mut self, e: bus::health::HealthEvent, now_ns: u64, ts: u64) {
+        match self.plant_failsafe.handle_event(e) {
+            Some(Transition::Entered { silent_s }) => {
+                let what = match self.cfg.mode {
+                    Mode::Control => {
+                        format!("failsafe {:?}", self.plant_failsafe.action()).to_lowercase()
+                    }
+                    Mode::Augment => "baseline passes through".into(),
+                    Mode::Monitor => "estimates stale".into(),
+                };
+                self.announce(
+                    MavSeverity::MAV_SEVERITY_CRITICAL,
+                    &format!("FTC: no measurement for {:.0} ms, {what}", silent_s * 1e3),
+                    ts,
+                );
+                self.next_failsafe_ns = now_ns;
+            }
+            Some(Transition::Left { outage_s }) => {
+                self.announce(
+                    MavSeverity::MAV_SEVERITY_NOTICE,
+                    &format!("FTC: measurements back after {:.0} ms", outage_s * 1e3),
+                    ts,
+                );
+                self.next_failsafe_ns = u64::MAX;
+            }
+            None => {}
+        }
+    }
+
+    fn controller_event(&mut self, e: bus::health::HealthEvent, ts: u64) {
+        match self.controller_failsafe.handle_event(e) {
+            Some(Transition::Entered { silent_s }) => self.announce(
+                MavSeverity::MAV_SEVERITY_CRITICAL,
+                &format!(
+                    "FTC: no controller command for {:.0} ms, failsafe {:?}",
+                    silent_s * 1e3,
+                    self.controller_failsafe.action()
+                ),
+                ts,
+            ),
+            Some(Transition::Left { outage_s }) => self.announce(
+                MavSeverity::MAV_SEVERITY_NOTICE,
+                &format!("FTC: controller back after {:.0} ms", outage_s * 1e3),
+                ts,
+            ),
+            None => {}
+        }
+    }
+
+    fn accepted(&mut self, frame: &Frame, sys: u8, comp: u8) -> bool {
+        let ok = (sys == 0 || frame.system_id == sys) && (comp == 0 || frame.component_id == comp);
+        if !ok {
+            self.stats.wrong_source += 1;
+        }
+        ok
+    }
+
+    /// Clamp to the plant's limits, check the plant may receive HIL commands, queue.
+    fn send_command(&mut self, time_usec: u64, u: &[f64], ts: u64, failsafe: bool) {
+        let mut sat = false;
+        for ((a, &v), &(lo, hi)) in self.last_applied.iter_mut().zip(u).zip(&self.limits) {
+            let c = if v.is_finite() {
+                v.clamp(lo, hi)
+            } else {
+                0.0_f64.clamp(lo, hi)
+            };
+            sat |= c != v;
+            *a = c;
+        }
+        self.stats.saturated_commands += sat as u64;
+        if self.cfg.mode == Mode::Monitor {
+            return;
+        }
+        let hil = self.plant_hb.peer().is_some_and(|p| p.hil_enabled());
+        if !hil && !self.cfg.allow_without_hil_flag {
+            self.stats.refused_no_hil += 1;
+            if !self.hil_warned {
+                self.hil_warned = true;
+                self.announce(
+                    MavSeverity::MAV_SEVERITY_ERROR,
+                    "FTC: plant lacks HIL_ENABLED, no actuator output",
+                    ts,
+                );
+            }
+            return;
+        }
+        let mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED.bits()
+            | MavModeFlag::MAV_MODE_FLAG_SAFETY_ARMED.bits()
+            | MavModeFlag::MAV_MODE_FLAG_HIL_ENABLED.bits();
+        let meta = CommandMeta {
+            time_usec,
+            lockstep: self.cfg.clock == ClockMode::Lockstep,
+            mode,
+        };
+        let applied = std::mem::take(&mut self.last_applied);
+        self.map.command.encode(meta, &applied, &mut self.cmd_msg);
+        self.last_applied = applied;
+        let msg = std::mem::replace(&mut self.cmd_msg, MavMessage::HEARTBEAT(Default::default()));
+        self.queue(LinkId::Plant, &msg, ts, true);
+        self.cmd_msg = msg;
+        self.stats.commands_sent += 1;
+        self.stats.failsafe_commands += failsafe as u64;
+        self.answered = true;
+    }
+
+    fn complete_period(&mut self, ts: u64) {
+        match &self.law {
+            Law::Control(c) => c.signals(&mut self.est),
+            Law::Fe(f) => f.signals(&mut self.est),
+        }
+        for i in 0..self.thresholds.len() {
+            let v = self.est[self.thresholds[i].index];
+            if let Some(c) = self.thresholds[i].update(v) {
+                let name = self.thresholds[i].signal.clone();
+                let (raise, clear) = (self.thresholds[i].raise, self.thresholds[i].clear);
+                let t = self.clock.now_ns() as f64 * 1e-9;
+                match c {
+                    Crossing::Raised(v) => self.announce(
+                        MavSeverity::MAV_SEVERITY_WARNING,
+                        &format!("FTC: fault {} {v:.3} > {raise} t={t:.2}", short(&name)),
+                        ts,
+                    ),
+                    Crossing::Cleared(v) => self.announce(
+                        MavSeverity::MAV_SEVERITY_NOTICE,
+                        &format!(
+                            "FTC: fault {} cleared {v:.3} < {clear} t={t:.2}",
+                            short(&name)
+                        ),
+                        ts,
+                    ),
+                }
+            }
+        }
+        if self
+            .stats
+            .measurements
+            .is_multiple_of(self.publish_every as u64)
+        {
+            let t_ms = (self.clock.now_ns() / 1_000_000) as u32;
+            for k in 0..self.publish.len() {
+                let (i, ref name) = self.publish[k];
+                let msg = MavMessage::NAMED_VALUE_FLOAT(NAMED_VALUE_FLOAT_DATA {
+                    time_boot_ms: t_ms,
+                    value: self.est[i] as f32,
+                    name: name.as_str().into(),
+                });
+                for &l in self.links() {
+                    self.queue(l, &msg, ts, false);
+                    self.stats.published += 1;
+                }
+            }
+        }
+        self.row.clear();
+        self.row.push(self.clock.now_ns() as f64 * 1e-9);
+        self.row.extend_from_slice(&self.y);
+        self.row.extend_from_slice(&self.u_base);
+        self.row.extend_from_slice(&self.comp);
+        self.row.extend_from_slice(&self.last_applied);
+        self.row.extend_from_slice(&self.est);
+        self.row.push(self.in_failsafe() as u8 as f64);
+        self.row
+            .push((self.plant_data.state() == LinkState::Up) as u8 as f64);
+        self.row_ready = true;
+    }
+
+    /// A message from the plant link (`raw`: its frame, for forwarding).
+    pub fn handle_plant(
+        &mut self,
+        now_ns: u64,
+        frame: &Frame,
+        raw: &[u8],
+        msg: &MavMessage,
+        ts: u64,
+    ) {
+        let (ps, pc) = (self.cfg.plant_system_id, self.cfg.plant_component_id);
+        let from_plant =
+            (ps == 0 || frame.system_id == ps) && (pc == 0 || frame.component_id == pc);
+        // Monitor on one shared link (a router): the controller's commands come here too.
+        if self.cfg.mode == Mode::Monitor && !from_plant {
+            if let MavMessage::HIL_ACTUATOR_CONTROLS(_) = msg {
+                self.handle_controller(now_ns, frame, raw, msg, ts);
+                return;
+            }
+        }
+        if !self.accepted(frame, ps, pc) {
+            return;
+        }
+        match msg {
+            MavMessage::HEARTBEAT(h) => {
+                self.plant_hb.handle_heartbeat(
+                    now_ns,
+                    frame.system_id,
+                    frame.component_id,
+                    h.base_mode.bits(),
+                );
+                self.forward(LinkId::Controller, raw);
+            }
+            m if bus::signal_map::MessageKind::HilStateQuaternion.name() == m.message_name()
+                || bus::signal_map::MessageKind::HilSensor.name() == m.message_name() =>
+            {
+                self.handle_measurement(now_ns, raw, m, ts)
+            }
+            _ => self.forward(LinkId::Controller, raw),
+        }
+    }
+
+    fn forward(&mut self, to: LinkId, raw: &[u8]) {
+        if self.cfg.mode == Mode::Augment {
+            self.queue_raw(to, raw);
+        }
+    }
+
+    fn handle_measurement(&mut self, now_ns: u64, raw: &[u8], msg: &MavMessage, ts: u64) {
+        let time_usec = match self.map.measurement.decode(msg, &mut self.y) {
+            Ok(t) => t,
+            Err(bus::signal_map::ValueError::WrongMessage { .. }) => {
+                self.forward(LinkId::Controller, raw);
+                return;
+            }
+            Err(_) => {
+                self.stats.invalid_values += 1;
+                return;
+            }
+        };
+        match self.clock.observe_us(time_usec) {
+            Tick::Stale => {
+                self.stats.stale += 1;
+                return;
+            }
+            Tick::Repeated if self.stats.measurements > 0 => {
+                self.stats.duplicates += 1;
+                self.plant_data.handle_data(now_ns);
+                if self.cfg.mode == Mode::Control || self.pending.is_none() {
+                    if self.answered && self.cfg.mode != Mode::Monitor {
+                        let msg = std::mem::replace(
+                            &mut self.cmd_msg,
+                            MavMessage::HEARTBEAT(Default::default()),
+                        );
+                        self.queue(LinkId::Plant, &msg, ts, true);
+                        self.cmd_msg = msg;
+                        self.stats.commands_sent += 1;
+                    }
+                } else if self.cfg.mode == Mode::Augment {
+                    self.queue_raw(LinkId::Controller, raw);
+                }
+                return;
+            }
+            _ => {}
+        }
+        self.plant_data.handle_data(now_ns);
+        if let Some(e) = self.plant_data.poll(now_ns) {
+            self.plant_event(e, now_ns, ts);
+        }
+        self.stats.measurements += 1;
+        self.last_time_usec = time_usec;
+        self.answered = false;
+        let now = SimTime(self.clock.now_ns());
+        match self.cfg.mode {
+            Mode::Control => {
+                let mut u = std::mem::take(&mut self.u);
+                if let Law::Control(c) = &mut self.law {
+                    c.step(now, &self.y, &mut u);
+                }
+                self.u_base.fill(0.0);
+                self.comp.fill(0.0);
+                self.send_command(time_usec, &u, ts, false);
+                self.u = u;
+                self.complete_period(ts);
+            }
+            Mode::Augment | Mode::Monitor => {
+                // An unanswered period (real time): the plant kept the last command.
+                if self.pending.take().is_some() {
+                    if let Law::Fe(f) = &mut self.law {
+                        f.handle_applied(&self.last_applied);
+                    }
+                }
+                if let Law::Fe(f) = &mut self.law {
+                    f.handle_measurement(&self.y);
+                }
+                if self.cfg.mode == Mode::Augment && self.controller_failsafe.is_active() {
+                    let mut u = std::mem::take(&mut self.u);
+                    self.controller_failsafe.command(&self.last_applied, &mut u);
+                    self.comp.fill(0.0);
+                    self.u_base.copy_from_slice(&u);
+                    self.send_command(time_usec, &u, ts, true);
+                    self.u = u;
+                    self.apply_and_complete(ts);
+                    return;
+                }
+                self.pending = Some(time_usec);
+                if self.cfg.mode == Mode::Augment {
+                    self.last_meas.clear();
+                    self.last_meas.extend_from_slice(raw);
+                    self.queue_raw(LinkId::Controller, raw);
+                }
+            }
+        }
+    }
+
+    fn apply_and_complete(&mut self, ts: u64) {
+        if let Law::Fe(f) = &mut self.law {
+            f.handle_applied(&self.last_applied);
+        }
+        self.pending = None;
+        self.complete_period(ts);
+    }
+
+    /// A message from the controller link (augment, monitor).
+    pub fn handle_controller(
+        &mut self,
+        now_ns: u64,
+        frame: &Frame,
+        raw: &[u8],
+        msg: &MavMessage,
+        ts: u64,
+    ) {
+        if !self.accepted(frame, self.cfg.controller_system_id, 0) {
+            return;
+        }
+        match msg {
+            MavMessage::HEARTBEAT(h) => {
+                self.controller_hb.handle_heartbeat(
+                    now_ns,
+                    frame.system_id,
+                    frame.component_id,
+                    h.base_mode.bits(),
+                );
+                self.forward(LinkId::Plant, raw);
+            }
+            MavMessage::HIL_ACTUATOR_CONTROLS(_) => {
+                let mut ub = std::mem::take(&mut self.u_base);
+                let meta = match self.map.command.decode(msg, &mut ub) {
+                    Ok(m) => m,
+                    Err(_) => {
+                        self.u_base = ub;
+                        self.stats.invalid_values += 1;
+                        return;
+                    }
+                };
+                let matches = match self.pending {
+                    Some(t) => self.cfg.clock == ClockMode::Realtime || meta.time_usec == t,
+                    None => false,
+                };
+                if !matches {
+                    self.u_base = ub;
+                    self.stats.stale_baselines += 1;
+                    return;
+                }
+                self.stats.baselines += 1;
+                self.controller_data.handle_data(now_ns);
+                if let Some(e) = self.controller_data.poll(now_ns) {
+                    self.controller_event(e, ts);
+                }
+                if self.cfg.mode == Mode::Monitor {
+                    self.last_applied.copy_from_slice(&ub);
+                    self.u_base = ub;
+                    self.apply_and_complete(ts);
+                    return;
+                }
+                // Measurements lost: the estimate is stale, pass the baseline through.
+                if self.plant_failsafe.is_active() {
+                    self.comp.fill(0.0);
+                } else if let Law::Fe(f) = &self.law {
+                    f.compensation(&mut self.comp);
+                }
+                let mut u = std::mem::take(&mut self.u);
+                for ((a, b), c) in u.iter_mut().zip(&ub).zip(&self.comp) {
+                    *a = b + c;
+                }
+                self.u_base = ub;
+                self.send_command(meta.time_usec, &u, ts, false);
+                self.u = u;
+                self.apply_and_complete(ts);
+            }
+            _ => self.forward(LinkId::Plant, raw),
+        }
+    }
+}
+
+fn short(estimate: &str) -> &str {
+    estimate.rsplit(':').next().unwrap_or(estimate)
+}
