@@ -51,8 +51,10 @@ impl DirectSolveMethod {
 }
 
 /// Solver settings. The defaults are chosen for reproducibility: one solver thread and one
-/// BLAS thread, so iteration counts are identical from run to run; faer's LDLᵀ because it
-/// is as fast as QDLDL at 4–8 states and 1.6–3× faster from 16 states on (benches/lmi.rs).
+/// BLAS thread, so iteration counts are identical from run to run. QDLDL is the default: it
+/// is as fast as faer up to ~8 states and far faster in debug builds (tests); choose
+/// [`DirectSolveMethod::Faer`] for large designs (1.6–3× faster from 16 states on in release,
+/// benches/lmi.rs).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SolverSettings {
     /// Absolute duality-gap tolerance.
@@ -89,7 +91,7 @@ impl Default for SolverSettings {
             tol_feas: 1e-8,
             max_iter: 200,
             time_limit_s: None,
-            direct_solve_method: DirectSolveMethod::Faer,
+            direct_solve_method: DirectSolveMethod::Qdldl,
             max_threads: 1,
             blas_threads: Some(1),
             chordal_decomposition: true,
