@@ -1,0 +1,91 @@
+#!/usr/bin/env python3
+"""Independent CAN peer for the ftc-can tests: python-can's `slcan` interface (over
+TCP `socket://HOST:PORT` or a pty path) and cantools with the same DBC.
+
+  can_slcan_peer.py exchange --channel socket://127.0.0.1:PORT --dbc config/can/wind-turbine.dbc
+      1. sends one frame of every DBC message, encoded by cantools from seeded values,
+         then an RTR frame, a frame with an unknown id and a malformed SLCAN line;
+      2. receives frames until it has seen one of each DBC message from the other side
+         (or the timeout), decodes them with cantools;
+      prints one JSON object: {"sent": {msg: {sig: value}}, "sent_raw": {msg: hexdata},
+      "received": {msg: {sig: value}}, "received_raw": {msg: hexdata}}.
+  can_slcan_peer.py logcheck --log FILE
+      reads a candump log with python-can's CanutilsLogReader and prints the frames as
+      JSON [{"t":..,"id":..,"ext":..,"rtr":..,"fd":..,"data":hex}].
+"""
+import argparse
+import json
+import random
+import sys
+import time
+
+
+def exchange(args):
+    import can
+    import cantools
+
+    db = cantools.database.load_file(args.dbc)
+    rng = random.Random(args.seed)
+    bus = can.Bus(interface="slcan", channel=args.channel, bitrate=1000000)
+    sent, sent_raw = {}, {}
+    try:
+        for m in db.messages:
+            vals = {}
+            for s in m.signals:
+                lo = s.minimum if s.minimum is not None else 0.0
+                hi = s.maximum if s.maximum is not None else 1.0
+                vals[s.name] = lo + (hi - lo) * rng.random()
+            data = m.encode(vals, scaling=True, strict=True)
+            bus.send(can.Message(arbitration_id=m.frame_id, data=data, is_extended_id=False))
+            sent[m.name] = m.decode(data)
+            sent_raw[m.name] = data.hex()
+        # bad input for the other side
+        bus.send(can.Message(arbitration_id=db.messages[0].frame_id, is_remote_frame=True, dlc=8, is_extended_id=False))
+        bus.send(can.Message(arbitration_id=0x555, data=b"\x01\x02", is_extended_id=False))
+        bus.serialPortOrig.write(b"t12\r")  # malformed SLCAN line
+        bus.send(can.Message(arbitration_id=0x7F0, data=b"", is_extended_id=False))  # end marker
+        received, received_raw = {}, {}
+        deadline = time.time() + args.timeout
+        want = {m.frame_id for m in db.messages}
+        while time.time() < deadline and want - {db.get_message_by_name(n).frame_id for n in received}:
+            msg = bus.recv(timeout=0.5)
+            if msg is None:
+                continue
+            try:
+                m = db.get_message_by_frame_id(msg.arbitration_id)
+            except KeyError:
+                continue
+            received[m.name] = m.decode(bytes(msg.data))
+            received_raw[m.name] = bytes(msg.data).hex()
+    finally:
+        bus.shutdown()
+    print(json.dumps({"sent": sent, "sent_raw": sent_raw, "received": received, "received_raw": received_raw}))
+
+
+def logcheck(args):
+    import can
+
+    out = []
+    for m in can.CanutilsLogReader(args.log):
+        out.append({"t": m.timestamp, "id": m.arbitration_id, "ext": m.is_extended_id,
+                    "rtr": m.is_remote_frame, "fd": m.is_fd, "err": m.is_error_frame,
+                    "dlc": m.dlc, "data": bytes(m.data).hex()})
+    print(json.dumps(out))
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    e = sub.add_parser("exchange")
+    e.add_argument("--channel", required=True)
+    e.add_argument("--dbc", required=True)
+    e.add_argument("--seed", type=int, default=7)
+    e.add_argument("--timeout", type=float, default=10.0)
+    l = sub.add_parser("logcheck")
+    l.add_argument("--log", required=True)
+    a = p.parse_args()
+    {"exchange": exchange, "logcheck": logcheck}[a.cmd](a)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
