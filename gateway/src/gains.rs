@@ -152,6 +152,139 @@ pub struct ControllerGains {
     pub sliding: Option<SlidingGains>,
 }
 
+/// Healthy model of one pitch actuator, `β̈ = −a₀β̇ − w₀(β − u)`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PitchBlade {
+    /// w₀ = ω_n², s⁻².
+    pub omega_n2: f64,
+    /// a₀ = 2ζω_n, s⁻¹.
+    pub two_zeta_omega_n: f64,
+}
+
+/// The chapter 8 pitch FTC ([`crate::runtime::pitch_ftc`]): healthy actuator models and
+/// the estimator / compensation settings.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PitchFtcGains {
+    /// One per blade, in the design model's input order.
+    pub blades: Vec<PitchBlade>,
+    /// Pole λ of the regressor filter λ³/(s + λ)³, rad/s.
+    pub filter_pole_rad_s: f64,
+    /// RLS forgetting time constant, s.
+    pub forgetting_time_s: f64,
+    /// Initial RLS covariance (normalised parameters).
+    pub initial_covariance: f64,
+    /// Forgetting stops while trace(P) is above this.
+    pub max_covariance_trace: f64,
+    /// Updates are frozen while the instrument norm is below this (no excitation).
+    pub excitation_threshold: f64,
+    /// Box for â/a₀.
+    pub a_ratio_bounds: [f64; 2],
+    /// Box for ŵ/w₀.
+    pub w_ratio_bounds: [f64; 2],
+    /// A fault is declared when max(|â/a₀ − 1|, |ŵ/w₀ − 1|) exceeds this…
+    pub detect_on: f64,
+    /// …and cleared below this.
+    pub detect_off: f64,
+    /// How long a crossing must persist before it declares or clears, s.
+    pub detect_time_s: f64,
+    /// Compensate only while a fault is declared (κ follows the detection); otherwise
+    /// (default) the inverse is always applied, which is the identity when θ̂ = θ₀.
+    #[serde(default)]
+    pub gate_compensation: bool,
+    /// Slew rate of the compensation weight κ, 1/s.
+    pub engage_rate_per_s: f64,
+    /// |u − β_c| bound, degrees.
+    pub max_compensation_deg: f64,
+    /// |u̇| bound of the reshaped reference, deg/s.
+    pub max_reference_rate_deg_s: f64,
+    /// Pitch reference range, rad (the plant's input limits).
+    pub reference_min_rad: f64,
+    /// Pitch reference range, rad.
+    pub reference_max_rad: f64,
+    /// Reference fault (ω_n, ζ) for the fault weight α̂ (none: α̂ not reported).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reference_fault: Option<[f64; 2]>,
+}
+
+impl PitchFtcGains {
+    /// Check every value; errors name the key.
+    pub fn validate(&self) -> Result<(), GainsError> {
+        let bad = |key: &str, message: String| GainsError::Parse {
+            path: format!("pitch.{key}"),
+            message,
+        };
+        if self.blades.is_empty() {
+            return Err(bad("blades", "at least one blade is needed".into()));
+        }
+        for (i, b) in self.blades.iter().enumerate() {
+            for (k, v) in [
+                ("omega_n2", b.omega_n2),
+                ("two_zeta_omega_n", b.two_zeta_omega_n),
+            ] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(bad(
+                        &format!("blades[{i}].{k}"),
+                        format!("must be positive, got {v}"),
+                    ));
+                }
+            }
+        }
+        for (k, v) in [
+            ("filter_pole_rad_s", self.filter_pole_rad_s),
+            ("forgetting_time_s", self.forgetting_time_s),
+            ("initial_covariance", self.initial_covariance),
+            ("max_covariance_trace", self.max_covariance_trace),
+            ("detect_on", self.detect_on),
+            ("detect_time_s", self.detect_time_s),
+            ("excitation_threshold", self.excitation_threshold),
+            ("engage_rate_per_s", self.engage_rate_per_s),
+            ("max_compensation_deg", self.max_compensation_deg),
+            ("max_reference_rate_deg_s", self.max_reference_rate_deg_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(k, format!("must be positive and finite, got {v}")));
+            }
+        }
+        if !(self.detect_off >= 0.0 && self.detect_off < self.detect_on) {
+            return Err(bad(
+                "detect_off",
+                format!(
+                    "must be in [0, detect_on = {}), got {}",
+                    self.detect_on, self.detect_off
+                ),
+            ));
+        }
+        for (k, [lo, hi]) in [
+            ("a_ratio_bounds", self.a_ratio_bounds),
+            ("w_ratio_bounds", self.w_ratio_bounds),
+        ] {
+            if !(lo.is_finite() && hi.is_finite() && lo > 0.0 && lo < 1.0 && hi > 1.0) {
+                return Err(bad(k, format!("need 0 < lo < 1 < hi, got [{lo}, {hi}]")));
+            }
+        }
+        if !(self.reference_min_rad < self.reference_max_rad) {
+            return Err(bad(
+                "reference_min_rad",
+                format!(
+                    "{} is not below reference_max_rad {}",
+                    self.reference_min_rad, self.reference_max_rad
+                ),
+            ));
+        }
+        if let Some([w, z]) = self.reference_fault {
+            if !(w.is_finite() && w > 0.0 && z.is_finite() && z > 0.0) {
+                return Err(bad(
+                    "reference_fault",
+                    format!("(ω_n, ζ) must be positive, got ({w}, {z})"),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// A gains artifact.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Gains {
@@ -164,6 +297,10 @@ pub struct Gains {
     /// Run-time settings.
     #[serde(default, rename = "loop")]
     pub loop_settings: LoopSettings,
+    /// The chapter 8 pitch FTC (strategy `pitch-ftc`); its observer and controller
+    /// sections are empty.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pitch: Option<PitchFtcGains>,
 }
 
 /// Errors loading or checking gains.

@@ -25,7 +25,7 @@ fn scenario(name: &str) -> Scenario {
 /// Run a scenario with a design; returns (summary, FE RMSE of the single fault after settle).
 fn run(name: &str, d: &Design) -> (plants::sim::Summary, f64, plants::record::Recording) {
     let s = scenario(name);
-    let dm = s.plant.design_model();
+    let dm = s.design_model();
     let mut l = FtcLoop::new(&d.gains, &dm, s.plant.spec(), s.dt.as_secs_f64()).unwrap();
     let settle = s.settle_s;
     let mut sim = Simulator::new(s);
@@ -204,7 +204,7 @@ fn sampled_instability_is_refused_with_a_reason() {
     let s = scenario("aircraft-ch3.toml");
     let e = FtcLoop::new(
         &d.gains,
-        &s.plant.design_model(),
+        &s.design_model(),
         s.plant.spec(),
         s.dt.as_secs_f64(),
     )

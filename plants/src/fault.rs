@@ -567,8 +567,9 @@ impl FaultSet {
     }
 
     /// Commanded → applied input. `limits[i] = (min, max)` of each input; `lim_buf` is a
-    /// caller-owned work buffer of the same length. Writes, per input, whether saturation
-    /// changed the value (into `saturated`).
+    /// caller-owned work buffer of the same length. Writes, per input, whether the input
+    /// sits on a limit (was pushed to or beyond it) into `saturated`: a controller that
+    /// clamps its own commands to the limits still counts as saturating.
     pub fn apply_actuators(
         &mut self,
         t: f64,
@@ -607,7 +608,7 @@ impl FaultSet {
         for i in 0..n {
             let (lo, hi) = lim_buf[i];
             let c = u[i].clamp(lo, hi);
-            saturated[i] = c != u[i];
+            saturated[i] = u[i] >= hi || u[i] <= lo;
             u[i] = c;
         }
         for &k in &self.actuator {
@@ -916,11 +917,27 @@ mod tests {
             effect: Effect::Stuck(Some(2.0)),
         };
         assert_eq!(set.push(stuck), 1);
-        set.apply_actuators(1.0, 0.0, &[5.0, 5.0], &lim, &mut lim.clone(), &mut u, &mut sat);
+        set.apply_actuators(
+            1.0,
+            0.0,
+            &[5.0, 5.0],
+            &lim,
+            &mut lim.clone(),
+            &mut u,
+            &mut sat,
+        );
         assert_eq!(u, [2.0, 6.0]);
         assert_eq!(set.remove_from(1, |f| f.target == Target::Input(0)), 1);
         assert_eq!(set.remove_from(1, |_| true), 0, "scenario faults stay");
-        set.apply_actuators(1.0, 0.0, &[5.0, 5.0], &lim, &mut lim.clone(), &mut u, &mut sat);
+        set.apply_actuators(
+            1.0,
+            0.0,
+            &[5.0, 5.0],
+            &lim,
+            &mut lim.clone(),
+            &mut u,
+            &mut sat,
+        );
         assert_eq!(u, [5.0, 6.0]);
     }
 

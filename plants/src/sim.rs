@@ -33,7 +33,7 @@ pub struct Summary {
     pub steps: u64,
     /// Control period, s.
     pub dt_s: f64,
-    /// Per input: fraction of periods in which saturation changed the command.
+    /// Per input: fraction of periods in which the applied input sat on a limit.
     pub saturation_fraction: BTreeMap<String, f64>,
     /// Whether any state touched a mechanical stop.
     pub stop_hit: bool,
@@ -81,6 +81,10 @@ pub fn scenario_controller(s: &Scenario) -> Option<Box<dyn Controller>> {
         ControllerChoice::Baseline => s.plant.baseline_controller(s.dt.as_secs_f64()),
     }
 }
+
+/// A per-period callback of [`Simulator::run_observed`]: the simulator after the period's
+/// command was applied, and the controller's signals.
+pub type PeriodObserver<'a> = &'a mut dyn FnMut(&Simulator, &[f64]);
 
 /// A running scenario.
 pub struct Simulator {
@@ -280,6 +284,9 @@ impl Simulator {
     /// next `actuate`/`measure` on, per its window. Allocates here only; stepping stays
     /// allocation-free. Component faults cannot be injected (their parameter tracking is
     /// fixed when the run starts) and are refused with `Err`.
+    // The fault is handed back unchanged on error (a rare, cold path): boxing it would only
+    // cost the caller an allocation.
+    #[allow(clippy::result_large_err)]
     pub fn inject(&mut self, fault: crate::fault::Fault) -> Result<usize, crate::fault::Fault> {
         if matches!(fault.target, crate::fault::Target::Parameters) {
             return Err(fault);
@@ -531,6 +538,19 @@ impl Simulator {
         record: bool,
         progress: &mut dyn FnMut(u64) -> bool,
     ) -> (Summary, Option<Recording>) {
+        self.run_observed(controller, record, progress, None)
+    }
+
+    /// Like [`Simulator::run_with`], also calling `observe(sim, controller_signals)` every
+    /// period after the command is applied (before integration): for scores that need
+    /// every period, not only the recorded ones.
+    pub fn run_observed(
+        &mut self,
+        controller: &mut dyn Controller,
+        record: bool,
+        progress: &mut dyn FnMut(u64) -> bool,
+        mut observe: Option<PeriodObserver<'_>>,
+    ) -> (Summary, Option<Recording>) {
         self.reset();
         let names = controller.signal_names();
         let mut ctrl = vec![0.0; names.len()];
@@ -547,8 +567,14 @@ impl Simulator {
             self.measure();
             controller.step(now, &self.y, &mut u);
             self.actuate(&u);
-            if let Some(r) = rec.as_mut().filter(|_| self.k.is_multiple_of(every)) {
+            let recording = rec.is_some() && self.k.is_multiple_of(every);
+            if recording || observe.is_some() {
                 controller.signals(&mut ctrl);
+            }
+            if let Some(f) = observe.as_mut() {
+                f(self, &ctrl);
+            }
+            if let Some(r) = rec.as_mut().filter(|_| recording) {
                 self.record_row(&mut row, &ctrl);
                 r.push_row(&row);
             }

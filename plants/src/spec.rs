@@ -28,6 +28,10 @@ pub struct SignalSpec {
     /// Disturbance channels: the plant's default signal, used unless the scenario overrides it.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub default: Option<ShapeSpec>,
+    /// Outputs: the value the plant's control is meant to hold (rated generator speed,
+    /// level attitude); runs score the tracking RMSE of the true output against it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub setpoint: Option<f64>,
 }
 
 fn is_zero(v: &f64) -> bool {
@@ -45,7 +49,14 @@ impl SignalSpec {
             max: None,
             noise_std: 0.0,
             default: None,
+            setpoint: None,
         }
+    }
+
+    /// With a setpoint (outputs).
+    pub fn setpoint(mut self, v: f64) -> Self {
+        self.setpoint = Some(v);
+        self
     }
 
     /// With symmetric or asymmetric limits.

@@ -69,6 +69,17 @@ pub struct SimulateReport {
     pub fe_rmse: BTreeMap<String, f64>,
     /// State-estimation RMSE after `settle_s`, per design state.
     pub state_rmse: BTreeMap<String, f64>,
+    /// Parameter-estimation RMSE after `settle_s`, per estimated plant parameter (the
+    /// pitch FTC's per-blade ω_n and ζ); empty when the loop estimates none.
+    pub param_rmse: BTreeMap<String, f64>,
+    /// Tracking RMSE after `settle_s`, scored every period on the true plant (see
+    /// [`crate::score`]): setpoint outputs and, for actuator-bank plants with a baseline
+    /// controller, per-blade pitch against the healthy-actuator response.
+    pub tracking_rmse: BTreeMap<String, f64>,
+    /// The same tracking RMSE inside the scenario's fault windows only.
+    pub fault_window_tracking_rmse: BTreeMap<String, f64>,
+    /// Length of the fault windows scored, s.
+    pub fault_window_s: f64,
 }
 
 /// RMSE of `ctrl:<prefix><suffix>` against `<truth_prefix><suffix>` over rows with t ≥ settle.
@@ -130,14 +141,13 @@ pub fn build_controller(
     scenario: &Scenario,
     opts: &SimulateOptions,
 ) -> Result<Box<dyn plants::plant::Controller>> {
-    let dm = scenario.plant.design_model();
-    let spec = scenario.plant.spec();
+    let dm = scenario.design_model();
     let dt = scenario.dt.as_secs_f64();
     match (&opts.gains, &opts.strategy) {
         (Some(_), Some(_)) => anyhow::bail!("give either --gains or --strategy, not both"),
         (Some(path), None) => {
             let g = crate::gains::Gains::load(path)?;
-            crate::runtime::build_loop(&g, &dm, spec, dt)
+            crate::runtime::build_plant_loop(&g, &dm, scenario.model_plant.as_ref(), dt)
                 .with_context(|| format!("loading gains from {}", path.display()))
         }
         (None, Some(s)) => {
@@ -147,7 +157,12 @@ pub fn build_controller(
                 || format!("designing {strategy} for plant {}", scenario.plant_ref),
             )?;
             tracing::info!(strategy = %strategy, gamma = ?d.report.gamma, "designed at start-up");
-            Ok(crate::runtime::build_loop(&d.gains, &dm, spec, dt)?)
+            Ok(crate::runtime::build_plant_loop(
+                &d.gains,
+                &dm,
+                scenario.model_plant.as_ref(),
+                dt,
+            )?)
         }
         (None, None) => scenario_controller(scenario).with_context(|| {
             format!(
@@ -170,6 +185,7 @@ pub fn simulate(opts: &SimulateOptions) -> Result<(SimulateReport, Recording)> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
     let mut controller = build_controller(&scenario, opts)?;
+    let mut tracker = crate::score::Tracker::new(&scenario, &controller.signal_names());
     let name = scenario.name.clone();
     let plant = scenario.plant_ref.clone();
     let steps = scenario.steps;
@@ -186,12 +202,18 @@ pub fn simulate(opts: &SimulateOptions) -> Result<(SimulateReport, Recording)> {
         b
     });
     let t0 = Instant::now();
-    let (summary, rec) = sim.run_with(controller.as_mut(), true, &mut |k| {
-        if let Some(b) = &bar {
-            b.set_position(k);
-        }
-        !stop.load(Ordering::SeqCst)
-    });
+    let mut observe = |sim: &Simulator, signals: &[f64]| tracker.observe(sim, signals);
+    let (summary, rec) = sim.run_observed(
+        controller.as_mut(),
+        true,
+        &mut |k| {
+            if let Some(b) = &bar {
+                b.set_position(k);
+            }
+            !stop.load(Ordering::SeqCst)
+        },
+        Some(&mut observe),
+    );
     let wall = t0.elapsed().as_secs_f64();
     if let Some(b) = bar {
         b.finish_and_clear();
@@ -212,7 +234,13 @@ pub fn simulate(opts: &SimulateOptions) -> Result<(SimulateReport, Recording)> {
     let settle_s = sim.scenario().settle_s;
     let fe_rmse = estimation_rmse(&rec, "estimate:fault:", "fault:", settle_s);
     let state_rmse = estimation_rmse(&rec, "estimate:x:", "x:", settle_s);
+    let param_rmse = estimation_rmse(&rec, "estimate:param:", "param:", settle_s);
+    let tracking = tracker.report();
     let report = SimulateReport {
+        param_rmse,
+        tracking_rmse: tracking.after_settle,
+        fault_window_tracking_rmse: tracking.fault_windows,
+        fault_window_s: tracking.fault_window_s,
         settle_s,
         fe_rmse,
         state_rmse,
@@ -277,6 +305,25 @@ pub fn render(r: &SimulateReport) -> String {
             "  fault-estimation RMSE {k} (t ≥ {} s): {v:.6}\n",
             r.settle_s
         ));
+    }
+    for (k, v) in &r.param_rmse {
+        out.push_str(&format!(
+            "  parameter-estimation RMSE {k} (t ≥ {} s): {v:.4}\n",
+            r.settle_s
+        ));
+    }
+    for (k, v) in &r.tracking_rmse {
+        out.push_str(&format!(
+            "  tracking RMSE {k} (t ≥ {} s): {v:.6}",
+            r.settle_s
+        ));
+        if let Some(w) = r.fault_window_tracking_rmse.get(k) {
+            out.push_str(&format!(
+                ", in fault windows ({:.1} s): {w:.6}",
+                r.fault_window_s
+            ));
+        }
+        out.push('\n');
     }
     if let Some(p) = &r.plot {
         out.push_str(&format!("  plot: {}\n", p.display()));

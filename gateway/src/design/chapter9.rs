@@ -446,6 +446,7 @@ pub(super) fn design(ctx: &mut Ctx<'_>) -> Result<Design, DesignError> {
             output_filter_hz: Some(nl.output_filter_hz),
             substeps: None,
         },
+        pitch: None,
     };
     let report = DesignReport {
         strategy: strategy.name().into(),

@@ -8,6 +8,7 @@ pub mod composite;
 pub mod lmis;
 pub mod nonlinear;
 pub mod options;
+pub mod pitch;
 pub mod strategies;
 
 pub use options::DesignOptions;

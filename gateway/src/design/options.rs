@@ -70,6 +70,9 @@ pub struct DesignOptions {
     /// Nonlinear (chapter 9) designs.
     #[serde(default)]
     pub nonlinear: NonlinearOptions,
+    /// Chapter 8 pitch FTC (`pitch-ftc`).
+    #[serde(default)]
+    pub pitch: super::pitch::PitchOptions,
     /// Solver settings.
     #[serde(default)]
     pub solver: SolverOptions,

@@ -53,6 +53,8 @@ pub enum Strategy {
     Iterative,
     /// Simultaneous integration (ch. 9 for Lipschitz nonlinear models).
     Simultaneous,
+    /// Fault-tolerant pitch control with component-fault shape estimation (ch. 8).
+    PitchFtc,
 }
 
 impl Strategy {
@@ -63,6 +65,7 @@ impl Strategy {
         "sequential",
         "iterative",
         "simultaneous",
+        "pitch-ftc",
     ];
 
     /// Parse a name.
@@ -73,6 +76,7 @@ impl Strategy {
             "sequential" => Strategy::Sequential,
             "iterative" => Strategy::Iterative,
             "simultaneous" => Strategy::Simultaneous,
+            "pitch-ftc" => Strategy::PitchFtc,
             _ => return None,
         })
     }
@@ -85,6 +89,7 @@ impl Strategy {
             Strategy::Sequential => "sequential",
             Strategy::Iterative => "iterative",
             Strategy::Simultaneous => "simultaneous",
+            Strategy::PitchFtc => "pitch-ftc",
         }
     }
 }
@@ -815,6 +820,9 @@ pub fn design_with(
     if let Err(e) = dm.validate() {
         return Err(ctx.unsupported(format!("invalid design model: {e}")));
     }
+    if strategy == Strategy::PitchFtc {
+        return super::pitch::design(&mut ctx, t0);
+    }
     let n = dm.n();
     let Cx = opts.cx(n)?;
     let mut gamma = BTreeMap::new();
@@ -1102,7 +1110,7 @@ pub fn design_with(
                 Ce,
             )
         }
-        Strategy::Simultaneous => unreachable!("dispatched above"),
+        Strategy::Simultaneous | Strategy::PitchFtc => unreachable!("dispatched above"),
         Strategy::Iterative => {
             let aug = Augmented::new(dm, 2);
             let Ce = opts.ce(aug.ne())?;
@@ -1368,7 +1376,7 @@ pub fn design_with(
                 Strategy::Nominal => "luenberger",
                 Strategy::Separated | Strategy::Sequential => "augmented-luenberger",
                 Strategy::Iterative => "asuio",
-                Strategy::Simultaneous => "asuio",
+                Strategy::Simultaneous | Strategy::PitchFtc => "asuio",
             }
             .into(),
             N: Rows::from_matrix(&lm.N),
@@ -1386,6 +1394,7 @@ pub fn design_with(
             sliding: None,
         },
         loop_settings: Default::default(),
+        pitch: None,
     };
     let report = DesignReport {
         strategy: strategy.name().into(),

@@ -36,10 +36,12 @@ pub struct FtcLoop {
     output_map: Vec<usize>,
     input_map: Vec<usize>,
     input_offset: Vec<f64>,
+    limits: super::InputLimits,
     y: Vec<f64>,
     xhat: DVector<f64>,
     fhat: DVector<f64>,
     u: DVector<f64>,
+    du: Vec<f64>,
     signal_names: Vec<String>,
 }
 
@@ -153,14 +155,15 @@ impl FtcLoop {
                 Kt[(i, r)] += Kf[(i, j)];
             }
         }
+        // The observer's u-input is kept (as G) for the clamp correction of `step`: when the
+        // input limits bite, ż gains G (u_sent − K̃x̄̂), so the observer always sees the
+        // command actually sent.
         let Ac = &N + &G * &Kt;
         let Bc = &L + &G * &Kt * &H;
         let observer =
-            LinearObserver::new(&Ac, &DMatrix::zeros(nz, 0), &Bc, &H, dt_s).map_err(|e| {
-                GainsError::Parse {
-                    path: "observer".into(),
-                    message: e.to_string(),
-                }
+            LinearObserver::new(&Ac, &G, &Bc, &H, dt_s).map_err(|e| GainsError::Parse {
+                path: "observer".into(),
+                message: e.to_string(),
             })?;
         // Sampled-data check: a design certified in continuous time can still be unstable
         // when sampled (high gains against the period). Refuse it with the reason, rather
@@ -206,10 +209,12 @@ impl FtcLoop {
             output_map: dm.output_map.clone(),
             input_map: dm.input_map.clone(),
             input_offset: dm.input_offset.clone(),
+            limits: super::InputLimits::new(spec),
             y: vec![0.0; p],
             xhat: DVector::zeros(n),
             fhat: DVector::zeros(o.fault_rows.len()),
             u: DVector::zeros(m),
+            du: vec![0.0; m],
             signal_names,
         })
     }
@@ -255,7 +260,11 @@ impl Controller for FtcLoop {
         {
             u_plant[i] = u0 + ud;
         }
-        self.observer.update(&[], &self.y);
+        self.limits.apply(u_plant);
+        for (k, &i) in self.input_map.iter().enumerate() {
+            self.du[k] = u_plant[i] - self.input_offset[k] - self.u[k];
+        }
+        self.observer.update(&self.du, &self.y);
     }
 
     fn signal_names(&self) -> Vec<String> {

@@ -9,11 +9,114 @@ pub mod augment;
 pub mod ftc_loop;
 pub mod nonlinear_loop;
 pub mod observer;
+pub mod pitch_ftc;
 
 pub use augment::AugmentLoop;
 pub use ftc_loop::FtcLoop;
+
+/// The plant's input limits, enforced on every command a loop sends (safety: a gateway
+/// never asks an actuator for more than its spec allows, whatever the law computes).
+///
+/// The observers keep the unclamped law as their input, so a clamp that bites shows up in
+/// the fault estimate exactly like the plant's own saturation does — the composite-fault
+/// view of chapter 9 (f₀ = sat(u₀ + f_a) − u₀ with u₀ the unclamped law).
+#[derive(Clone, Debug)]
+pub struct InputLimits {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+impl InputLimits {
+    /// From the plant's input specs (missing limits are ±∞).
+    pub fn new(spec: &plants::spec::PlantSpec) -> Self {
+        InputLimits {
+            lo: spec
+                .inputs
+                .iter()
+                .map(|s| s.min.unwrap_or(f64::NEG_INFINITY))
+                .collect(),
+            hi: spec
+                .inputs
+                .iter()
+                .map(|s| s.max.unwrap_or(f64::INFINITY))
+                .collect(),
+        }
+    }
+
+    /// Clamp plant-input commands in place; a NaN command is replaced by 0 (clamped into
+    /// range) rather than passed on.
+    #[inline]
+    pub fn apply(&self, u: &mut [f64]) {
+        for ((v, lo), hi) in u.iter_mut().zip(&self.lo).zip(&self.hi) {
+            if v.is_nan() {
+                *v = 0.0;
+            }
+            *v = v.clamp(*lo, *hi);
+        }
+    }
+}
 pub use nonlinear_loop::NonlinearFtcLoop;
 pub use observer::LinearObserver;
+
+/// The loop a gains artifact needs on `plant` (which supplies the baseline controller the
+/// chapter 8 pitch FTC wraps); otherwise as [`build_loop`].
+pub fn build_plant_loop(
+    gains: &crate::gains::Gains,
+    dm: &plants::design::DesignModel,
+    plant: &dyn plants::plant::Plant,
+    dt_s: f64,
+) -> Result<Box<dyn plants::plant::Controller>, crate::gains::GainsError> {
+    let Some(pg) = &gains.pitch else {
+        return build_loop(gains, dm, plant.spec(), dt_s);
+    };
+    let spec = plant.spec();
+    let here = dm.fingerprint();
+    if gains.provenance.plant_fingerprint != here {
+        return Err(crate::gains::GainsError::WrongPlant {
+            gains_plant: gains.provenance.plant.clone(),
+            gains: gains.provenance.plant_fingerprint.clone(),
+            plant: spec.name.clone(),
+            here,
+        });
+    }
+    pg.validate()?;
+    if pg.blades.len() != dm.m() {
+        return Err(crate::gains::GainsError::Shape {
+            key: "pitch.blades".into(),
+            found: pg.blades.len().to_string(),
+            want: format!("{} (one per design input)", dm.m()),
+        });
+    }
+    let baseline =
+        plant
+            .baseline_controller(dt_s)
+            .ok_or_else(|| crate::gains::GainsError::Parse {
+                path: "pitch".into(),
+                message: format!(
+                    "the pitch FTC wraps the plant's baseline controller, and plant `{}` has none",
+                    spec.name
+                ),
+            })?;
+    let names = (0..dm.m())
+        .map(|i| {
+            let p = format!("pitch{}", i + 1);
+            if spec.parameter_index(&format!("{p}_omega_n")).is_some() {
+                p
+            } else {
+                format!("blade{}", i + 1)
+            }
+        })
+        .collect();
+    Ok(Box::new(pitch_ftc::PitchFtcLoop::new(
+        baseline,
+        pg,
+        dt_s,
+        dm.input_map.clone(),
+        dm.output_map.clone(),
+        names,
+        InputLimits::new(spec),
+    )))
+}
 
 /// The loop a gains artifact needs: the nonlinear/sliding-mode loop when the gains carry a
 /// nonlinear observer term, a sliding-mode term or an output filter, else the linear one.

@@ -11,6 +11,15 @@
 //! The command sent for the period is the law at its start. The optional output filter is
 //! the book's first-order low-pass, discretised exactly.
 //!
+//! **Input limits.** The law's command is clamped to the plant's input limits inside the
+//! ODE, so the observer is driven by the command actually sent and the fault it estimates
+//! is the one the recording scores, u_applied − u_sent. This departs from the book's
+//! composite fault f₀ = sat(u₀ + f_a) − u₀ (which counts the law's own saturation as a
+//! fault, so f̂ and u₀ wind up together while an actuator is stuck or saturated): measured
+//! on `helicopter-stuck-loe`, the stuck-window FE RMSE fell from 1.02 V (unclamped law) to
+//! 0.81 V, and the separated design's fault-free FE RMSE from 13 V (its chattering law
+//! counted as fault) to 0.16 V.
+//!
 //! Allocation-free per step (buffers from `new`).
 #![allow(non_snake_case)]
 
@@ -42,6 +51,9 @@ pub struct NonlinearFtcLoop {
     output_map: Vec<usize>,
     input_map: Vec<usize>,
     input_offset: Vec<f64>,
+    limits: super::InputLimits,
+    u_lo: Vec<f64>,
+    u_hi: Vec<f64>,
     dt_s: f64,
     substeps: u32,
     filter_a: Option<f64>,
@@ -182,6 +194,19 @@ impl NonlinearFtcLoop {
             output_map: dm.output_map.clone(),
             input_map: dm.input_map.clone(),
             input_offset: dm.input_offset.clone(),
+            limits: super::InputLimits::new(spec),
+            u_lo: dm
+                .input_map
+                .iter()
+                .zip(&dm.input_offset)
+                .map(|(&i, o)| spec.inputs[i].min.unwrap_or(f64::NEG_INFINITY) - o)
+                .collect(),
+            u_hi: dm
+                .input_map
+                .iter()
+                .zip(&dm.input_offset)
+                .map(|(&i, o)| spec.inputs[i].max.unwrap_or(f64::INFINITY) - o)
+                .collect(),
             dt_s,
             substeps: ls.substeps.unwrap_or(1).max(1),
             filter_a,
@@ -234,6 +259,10 @@ impl NonlinearFtcLoop {
             }
             deta = self.sigma * sn;
             self.s_norm = sn;
+        }
+        // The command the plant can receive: the observer is driven by what is sent.
+        for ((u, lo), hi) in self.u.iter_mut().zip(&self.u_lo).zip(&self.u_hi) {
+            *u = u.clamp(*lo, *hi);
         }
         let dz = &mut self.k_z[dz_index];
         dz.gemv(
@@ -327,6 +356,7 @@ impl Controller for NonlinearFtcLoop {
         {
             u_plant[i] = u0 + ud;
         }
+        self.limits.apply(u_plant);
     }
 
     fn signal_names(&self) -> Vec<String> {

@@ -175,8 +175,12 @@ impl Helicopter {
                 SignalSpec::new("back_motor_v", "V", "back motor voltage V_b"),
             ],
             outputs: vec![
-                SignalSpec::new("elevation_rad", "rad", "measured elevation").noise(noise),
-                SignalSpec::new("pitch_rad", "rad", "measured pitch").noise(noise),
+                SignalSpec::new("elevation_rad", "rad", "measured elevation")
+                    .noise(noise)
+                    .setpoint(0.0),
+                SignalSpec::new("pitch_rad", "rad", "measured pitch")
+                    .noise(noise)
+                    .setpoint(0.0),
                 SignalSpec::new("elevation_rate_rad_s", "rad/s", "measured elevation rate")
                     .noise(noise),
                 SignalSpec::new("pitch_rate_rad_s", "rad/s", "measured pitch rate").noise(noise),

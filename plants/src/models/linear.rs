@@ -320,6 +320,7 @@ impl LinearPlantFile {
                     max: s.max,
                     noise_std: s.noise_std,
                     default: s.default.clone(),
+                    setpoint: None,
                 });
             }
             Ok(out)

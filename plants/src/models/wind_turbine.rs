@@ -229,9 +229,13 @@ impl WindTurbine {
         outputs.extend([
             SignalSpec::new("omega_r_rad_s", "rad/s", "measured rotor speed")
                 .noise(0.004 * std::f64::consts::TAU),
-            SignalSpec::new("omega_g_rad_s", "rad/s", "measured generator speed").noise(0.05),
+            SignalSpec::new("omega_g_rad_s", "rad/s", "measured generator speed")
+                .noise(0.05)
+                .setpoint(NOMINAL_GENERATOR_SPEED),
             SignalSpec::new("tau_g_nm", "N·m", "measured generator torque").noise(90.0),
-            SignalSpec::new("power_w", "W", "measured generator power P_g").noise(1e3),
+            SignalSpec::new("power_w", "W", "measured generator power P_g")
+                .noise(1e3)
+                .setpoint(RATED_POWER_W),
             SignalSpec::new("wind_speed_m_s", "m/s", "measured (anemometer) wind speed").noise(0.5),
         ]);
         let spec = PlantSpec {

@@ -16,6 +16,8 @@
 //! elevation_deg = 30.0              # *_deg keys set the matching *_rad state
 //! [parameters]
 //! J_elevation = 0.91
+//! [model_error]                     # emulated plant only; designs use [parameters]
+//! K_f = 0.45
 //! [schedules]                       # time-varying parameters
 //! # delta = { kind = "sine", amplitude = 0.05, omega_rad_s = 0.314 }
 //! [disturbances]                    # override the plant's default disturbance signals
@@ -71,9 +73,14 @@ pub struct ScenarioFile {
     /// Record every n-th control period (statistics still use every period).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub record_every: Option<u32>,
-    /// Parameter overrides.
+    /// Parameter overrides (the plant as emulated *and* as the design model knows it).
     #[serde(default)]
     pub parameters: BTreeMap<String, f64>,
+    /// Further overrides applied to the emulated plant only: the model error a design made
+    /// on `parameters` must tolerate (robustness runs). The design model of the scenario
+    /// ([`Scenario::design_model`]) does not see them.
+    #[serde(default)]
+    pub model_error: BTreeMap<String, f64>,
     /// Time-varying parameters.
     #[serde(default)]
     pub schedules: BTreeMap<String, ShapeSpec>,
@@ -172,8 +179,11 @@ pub struct Scenario {
     pub file: PathBuf,
     /// Plant name or plant-file path.
     pub plant_ref: String,
-    /// The plant, with parameter overrides applied.
+    /// The emulated plant, with `parameters` and `model_error` applied.
     pub plant: Box<dyn Plant>,
+    /// The plant as the designer knows it (`parameters` only): what designs and gains are
+    /// made for and checked against.
+    pub model_plant: Box<dyn Plant>,
     /// Run length.
     pub duration: SimTime,
     /// Control period.
@@ -234,6 +244,11 @@ impl Scenario {
         let raw: ScenarioFile =
             toml::from_str(src).map_err(|e| ConfigError::from_toml(path, src, &e))?;
         raw.validate(src, path)
+    }
+
+    /// The design model of the plant as the designer knows it (without `[model_error]`).
+    pub fn design_model(&self) -> crate::design::DesignModel {
+        self.model_plant.design_model()
     }
 }
 
@@ -380,27 +395,37 @@ impl ScenarioFile {
             })
         };
 
-        // Parameters.
-        for (k, v) in &self.parameters {
-            let Some(i) = spec.parameter_index(k) else {
-                return Err(at(
-                    &format!("parameters.{k}"),
-                    format!(
-                        "plant `{}` has no parameter `{k}` (parameters: {})",
-                        spec.name,
-                        spec.parameters
-                            .iter()
-                            .map(|p| p.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    ),
-                ));
-            };
-            spec.parameters[i]
-                .check(*v)
-                .map_err(|m| at(&format!("parameters.{k}"), m))?;
-            plant.set_parameter(i, *v);
-        }
+        // Parameters, then the model error on a copy (the emulated plant).
+        let apply = |plant: &mut Box<dyn Plant>,
+                     table: &str,
+                     values: &BTreeMap<String, f64>|
+         -> Result<(), ConfigError> {
+            for (k, v) in values {
+                let spec = plant.spec().clone();
+                let Some(i) = spec.parameter_index(k) else {
+                    return Err(at(
+                        &format!("{table}.{k}"),
+                        format!(
+                            "plant `{}` has no parameter `{k}` (parameters: {})",
+                            spec.name,
+                            spec.parameters
+                                .iter()
+                                .map(|p| p.name.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ),
+                    ));
+                };
+                spec.parameters[i]
+                    .check(*v)
+                    .map_err(|m| at(&format!("{table}.{k}"), m))?;
+                plant.set_parameter(i, *v);
+            }
+            Ok(())
+        };
+        apply(&mut plant, "parameters", &self.parameters)?;
+        let model_plant = plant.clone();
+        apply(&mut plant, "model_error", &self.model_error)?;
         let mut schedules = Vec::new();
         for (k, s) in &self.schedules {
             let Some(i) = spec.parameter_index(k) else {
@@ -636,6 +661,7 @@ impl ScenarioFile {
             file: path.to_path_buf(),
             plant_ref,
             plant,
+            model_plant,
             duration,
             dt,
             substeps,
