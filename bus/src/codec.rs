@@ -78,6 +78,29 @@ impl RxCounters {
             + self.invalid_values
     }
 
+    /// A one-line account for error messages: bytes, good frames and every non-zero
+    /// reject counter (`1234 bytes, 0 frames accepted, bad_signature 3`).
+    pub fn describe(&self) -> String {
+        let mut s = format!("{} bytes, {} frames accepted", self.bytes, self.frames);
+        for (name, v) in [
+            ("junk_bytes", self.junk_bytes),
+            ("truncated", self.truncated),
+            ("bad_crc", self.bad_crc),
+            ("unknown_id", self.unknown_id),
+            ("bad_payload", self.bad_payload),
+            ("v1_frames", self.v1_frames),
+            ("unsupported_flags", self.unsupported_flags),
+            ("bad_signature", self.bad_signature),
+            ("replayed", self.replayed),
+            ("unsigned", self.unsigned),
+        ] {
+            if v > 0 {
+                s.push_str(&format!(", {name} {v}"));
+            }
+        }
+        s
+    }
+
     /// Add another link's counters.
     pub fn add(&mut self, o: &RxCounters) {
         self.frames += o.frames;
@@ -524,6 +547,19 @@ mod tests {
         }
         assert_eq!(found, 1);
         assert!(p.counters.dropped() >= 4);
+        let d = p.counters.describe();
+        for k in [
+            "truncated 1",
+            "bad_crc 1",
+            "unknown_id 1",
+            "unsupported_flags 1",
+        ] {
+            assert!(d.contains(k), "{k} missing from `{d}`");
+        }
+        assert!(
+            !d.contains("bad_signature"),
+            "zero counters are left out: `{d}`"
+        );
     }
 
     #[test]

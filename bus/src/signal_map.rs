@@ -519,6 +519,16 @@ pub const SENSOR_UNITS: &[&str] = &[
 /// Failure units for commands.
 pub const ACTUATOR_UNITS: &[&str] = &["motor", "servo"];
 
+/// The shipped signal map of a built-in plant (`config/mavlink/<plant>.toml`, embedded),
+/// used when the file is not found next to the working directory.
+pub fn builtin(plant: &str) -> Option<&'static str> {
+    match plant {
+        "helicopter" => Some(include_str!("../../config/mavlink/helicopter.toml")),
+        "wind-turbine" => Some(include_str!("../../config/mavlink/wind-turbine.toml")),
+        _ => None,
+    }
+}
+
 fn line_of(src: &str, needle: &str) -> Option<usize> {
     src.lines()
         .position(|l| !l.trim_start().starts_with('#') && l.contains(needle))
@@ -1239,6 +1249,43 @@ fields = [
         );
         assert!(m.failure_targets("gps", 0).is_empty());
         assert!(m.failure_targets("motor", 3).is_empty());
+    }
+
+    #[test]
+    fn shipped_maps_validate_against_their_plants() {
+        let heli =
+            SignalMap::from_str_at(builtin("helicopter").unwrap(), Path::new("h.toml")).unwrap();
+        heli.resolve(&OUTS, &INS).unwrap();
+        let wt =
+            SignalMap::from_str_at(builtin("wind-turbine").unwrap(), Path::new("w.toml")).unwrap();
+        let outs = [
+            "beta1_rad",
+            "beta2_rad",
+            "beta3_rad",
+            "omega_r_rad_s",
+            "omega_g_rad_s",
+            "tau_g_nm",
+            "power_w",
+            "wind_speed_m_s",
+        ];
+        let ins = [
+            "beta1_ref_rad",
+            "beta2_ref_rad",
+            "beta3_ref_rad",
+            "tau_g_ref_nm",
+        ];
+        let m = wt.resolve(&outs, &ins).unwrap();
+        // Power 4.8 MW as kW in f32, generator speed, a pitch angle: exact to f32.
+        let y = [0.1, 0.2, 0.3, 1.7, 162.0, 3.0e4, 4.8e6, 18.0];
+        let mut msg = m.measurement.kind().empty();
+        m.measurement.encode(10_000, &y, &mut msg);
+        let mut back = [0.0; 8];
+        assert_eq!(m.measurement.decode(&msg, &mut back).unwrap(), 10_000);
+        for (a, b) in y.iter().zip(back) {
+            assert!((a - b).abs() <= 1e-6 * a.abs().max(1.0), "{a} vs {b}");
+        }
+        assert_eq!(m.failure_targets("servo", 0).len(), 3);
+        assert_eq!(m.failure_targets("baro", 2), vec![SignalRef::Output(6)]);
     }
 
     #[test]

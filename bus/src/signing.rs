@@ -188,6 +188,6 @@ mod tests {
     #[test]
     fn the_timestamp_source_is_after_2015() {
         // 2026 is about 3.5e10 ten-µs units after 2015.
-        assert!(signing_timestamp_now() > 3_000_000_000_0);
+        assert!(signing_timestamp_now() > 30_000_000_000);
     }
 }

@@ -239,6 +239,11 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared> {
     cli.signal_map = abs(&cli.signal_map);
     cli.design_options = abs(&cli.design_options);
     let cfg = file_cfg.overlay(cli).validate(&file, &base)?;
+    // Connection strings first: a typo should not wait for a design.
+    Endpoint::parse(&cfg.plant_link)?;
+    if let Some(l) = &cfg.controller_link {
+        Endpoint::parse(l)?;
+    }
     let spec = plant.spec().clone();
     let dm = plant.design_model();
     let map_path = cfg.signal_map.clone().unwrap_or_else(|| {
@@ -249,7 +254,13 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared> {
             PathBuf::from("config/mavlink").join(format!("{}.toml", spec.name))
         }
     });
-    let map = SignalMap::load(&map_path)?;
+    let map = match (cfg.signal_map.is_none() && !map_path.exists())
+        .then(|| bus::signal_map::builtin(&spec.name))
+        .flatten()
+    {
+        Some(text) => SignalMap::from_str_at(text, &map_path)?,
+        None => SignalMap::load(&map_path)?,
+    };
     if let Some(p) = &map.plant {
         if p != &spec.name {
             bail!(
@@ -289,10 +300,10 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared> {
             crate::runtime::build_loop(&gains, &dm, &spec, dt_s)
                 .with_context(|| format!("building the loop from {gains_source}"))?,
         ),
-        Mode::Augment | Mode::Monitor => Law::Fe(
+        Mode::Augment | Mode::Monitor => Law::Fe(Box::new(
             crate::runtime::AugmentLoop::new(&gains, &dm, &spec, dt_s)
                 .with_context(|| format!("building the observer from {gains_source}"))?,
-        ),
+        )),
     };
     let key = match &cfg.signing {
         Some((k, _, _)) => Some(SigningKey::from_hex(k)?),

@@ -67,7 +67,7 @@ pub enum Law {
     /// Control mode: the FE/FTC loop.
     Control(Box<dyn Controller>),
     /// Augment/monitor: the observer driven by the applied command.
-    Fe(AugmentLoop),
+    Fe(Box<AugmentLoop>),
 }
 
 /// What the core counted.

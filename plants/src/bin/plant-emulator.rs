@@ -147,13 +147,14 @@ impl Io {
         Ok(())
     }
 
-    /// Feed received bytes to the emulator; then send what it queued.
-    async fn absorb(&mut self, n: usize, emu: &mut Emulator) -> Result<bool> {
+    /// Feed received bytes to the emulator; then send what it queued. Returns whether a
+    /// valid frame from an accepted system was among them (a peer that "spoke").
+    async fn absorb(&mut self, n: usize, emu: &mut Emulator, accept: &[u8]) -> Result<bool> {
         self.parser.push(&self.buf[..n]);
         let mut any = false;
         let ts = signing_timestamp_now();
         while let Some((f, m)) = self.parser.next_message() {
-            any = true;
+            any |= accept.is_empty() || accept.contains(&f.system_id);
             if let Some(t) = self.tlog.as_mut() {
                 t.write_frame(unix_us_now(), self.parser.last_bytes())
                     .context("writing the tlog")?;
@@ -177,7 +178,7 @@ impl Io {
                 std::hint::spin_loop();
             }
         }
-        Ok(self.link.recv(&mut self.buf).await.context("receiving")?)
+        self.link.recv(&mut self.buf).await.context("receiving")
     }
 }
 
@@ -213,7 +214,13 @@ async fn run(args: Args) -> Result<Report> {
         .signal_map
         .clone()
         .unwrap_or_else(|| default_map(&args.scenario, &plant));
-    let map = SignalMap::load(&map_path).map_err(ConfigErr)?;
+    let map = match (args.signal_map.is_none() && !map_path.exists())
+        .then(|| bus::signal_map::builtin(&plant))
+        .flatten()
+    {
+        Some(text) => SignalMap::from_str_at(text, &map_path).map_err(ConfigErr)?,
+        None => SignalMap::load(&map_path).map_err(ConfigErr)?,
+    };
     let endpoint = Endpoint::parse(&args.link).map_err(ConfigErr)?;
     let key = match &args.signing_key {
         Some(k) => Some(SigningKey::from_hex(k).map_err(ConfigErr)?),
@@ -281,14 +288,21 @@ async fn run(args: Args) -> Result<Report> {
     let mut deadline = None;
     let clock = MonotonicClock::new();
 
-    // Wait for the controller to speak first.
+    // Wait for the controller to speak first: a valid frame from an accepted system.
+    // Rejected datagrams (junk, bad signatures, foreign systems) do not restart the timer.
+    let accept = args.accept_system.clone();
+    let give_up = tokio::time::Instant::now() + peer_timeout;
     loop {
         tokio::select! {
             r = io.recv(Duration::ZERO) => {
                 let n = r?;
-                if io.absorb(n, &mut emu).await? { break; }
+                if io.absorb(n, &mut emu, &accept).await? { break; }
             }
-            _ = tokio::time::sleep(peer_timeout) => bail!("no peer spoke on {endpoint} within {} s", args.peer_timeout_s),
+            _ = tokio::time::sleep_until(give_up) => bail!(
+                "no peer spoke a valid frame on {endpoint} within {} s (received: {})",
+                args.peer_timeout_s,
+                io.parser.counters.describe()
+            ),
             _ = &mut shutdown => { interrupted = true; break; }
         }
     }
@@ -303,18 +317,27 @@ async fn run(args: Args) -> Result<Report> {
         'run: while !emu.is_done() && emu.sim().step_index() < max_steps {
             let m = emu.measurement(signing_timestamp_now()).to_vec();
             io.send(&m).await?;
-            let mut waited = Duration::ZERO;
+            // Deadlines, not sleeps restarted per datagram: a flood of rejected or
+            // unrelated frames neither postpones the resend nor the give-up.
+            let sent_at = tokio::time::Instant::now();
+            let give_up = sent_at + peer_timeout;
+            let mut next_resend = sent_at + resend;
             while !emu.command_ready() {
                 tokio::select! {
                     biased;
-                    r = io.recv(spin) => { let n = r?; io.absorb(n, &mut emu).await?; }
+                    r = io.recv(spin) => { let n = r?; io.absorb(n, &mut emu, &accept).await?; }
                     _ = &mut shutdown => { interrupted = true; break 'run; }
-                    _ = tokio::time::sleep(resend) => {
-                        waited += resend;
-                        if waited >= peer_timeout {
-                            bail!("no command for t = {} within {} s", emu.now(), args.peer_timeout_s);
+                    _ = tokio::time::sleep_until(next_resend) => {
+                        if tokio::time::Instant::now() >= give_up {
+                            bail!(
+                                "no command for t = {} within {} s (received: {})",
+                                emu.now(),
+                                args.peer_timeout_s,
+                                io.parser.counters.describe()
+                            );
                         }
                         resends += 1;
+                        next_resend += resend;
                         let m = emu.measurement(signing_timestamp_now()).to_vec();
                         io.send(&m).await?;
                     }
@@ -356,7 +379,7 @@ async fn run(args: Args) -> Result<Report> {
                         io.send(&hb).await?;
                     }
                 }
-                r = io.recv(Duration::ZERO) => { let n = r?; io.absorb(n, &mut emu).await?; }
+                r = io.recv(Duration::ZERO) => { let n = r?; io.absorb(n, &mut emu, &accept).await?; }
             }
         }
         deadline = Some(stats.summary());

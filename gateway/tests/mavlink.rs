@@ -1,0 +1,792 @@
+//! Cross-process tests of the MAVLink HIL path: the real `plant-emulator` and
+//! `ftc-gateway run` binaries on loopback UDP (ports bound as 0 and reported through
+//! ready files), and independent pymavlink peers (`scripts/peers/mav_peer.py`): a flight
+//! controller in augment mode, a fake plant that checks the gateway's traffic and feeds it
+//! bad input and a link loss, a failure injector, a tlog reader.
+//!
+//! `plant-emulator` is looked up next to the `ftc-gateway` test binary; `cargo test
+//! --workspace` (scripts/test) builds it.
+
+mod common;
+
+use ftc_gateway::app::demo::fe_rmse;
+use plants::record::Recording;
+use plants::scenario::Scenario;
+use plants::sim::Simulator;
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::OnceLock;
+use std::time::{Duration, Instant};
+
+fn gateway_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_ftc-gateway"))
+}
+
+fn emulator_bin() -> PathBuf {
+    let p = gateway_bin().with_file_name("plant-emulator");
+    assert!(
+        p.exists(),
+        "{} not built — run the tests with `cargo test --workspace` (scripts/test)",
+        p.display()
+    );
+    p
+}
+
+fn scenario_path(name: &str) -> PathBuf {
+    common::repo_root().join("config/scenarios").join(name)
+}
+
+/// The helicopter's simultaneous design, once per test binary.
+fn gains() -> &'static PathBuf {
+    static G: OnceLock<PathBuf> = OnceLock::new();
+    G.get_or_init(|| {
+        let dir = common::scratch("mavlink-gains");
+        let s = Scenario::load(&scenario_path("helicopter-case2.toml")).unwrap();
+        let d = ftc_gateway::design::design(
+            &s.plant.design_model(),
+            "helicopter",
+            ftc_gateway::design::Strategy::Simultaneous,
+            &Default::default(),
+        )
+        .unwrap();
+        let p = dir.join("helicopter-simultaneous.toml");
+        d.gains.save(&p).unwrap();
+        p
+    })
+}
+
+/// A child process killed on drop (a failing test leaves nothing running).
+struct Proc(Child, &'static str, PathBuf);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    fn stderr(&self) -> String {
+        std::fs::read_to_string(&self.2).unwrap_or_default()
+    }
+
+    fn wait(&mut self, limit: Duration) -> std::process::ExitStatus {
+        let t0 = Instant::now();
+        loop {
+            if let Some(s) = self.0.try_wait().unwrap() {
+                return s;
+            }
+            assert!(
+                t0.elapsed() < limit,
+                "{} did not finish within {limit:?}:\n{}",
+                self.1,
+                self.stderr()
+            );
+            std::thread::sleep(Duration::from_millis(10));
+        }
+    }
+
+    fn term(&mut self) -> std::process::ExitStatus {
+        // SAFETY: kill(2) on our own child with SIGTERM.
+        unsafe {
+            libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM);
+        }
+        self.wait(Duration::from_secs(20))
+    }
+}
+
+fn spawn(name: &'static str, cmd: &mut Command, dir: &Path) -> Proc {
+    let err = dir.join(format!("{name}.stderr"));
+    let child = cmd
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(&err).unwrap())
+        .env("OPENBLAS_NUM_THREADS", "1")
+        .env("FTC_CACHE_DIR", dir.join("cache"))
+        .spawn()
+        .unwrap_or_else(|e| panic!("starting {name}: {e}"));
+    Proc(child, name, err)
+}
+
+fn wait_ready(p: &Path, proc: &mut Proc) -> String {
+    let t0 = Instant::now();
+    loop {
+        if let Ok(s) = std::fs::read_to_string(p) {
+            if !s.is_empty() {
+                return s;
+            }
+        }
+        if let Some(s) = proc.0.try_wait().unwrap() {
+            panic!(
+                "{} exited ({s}) before listening:\n{}",
+                proc.1,
+                proc.stderr()
+            );
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(30),
+            "{} never listened",
+            proc.1
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+fn json(p: &Path) -> Value {
+    let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+    serde_json::from_str(&t).unwrap()
+}
+
+fn csv(p: &Path) -> Recording {
+    Recording::read_csv(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+fn emulator(dir: &Path, scenario: &Path, extra: &[&str]) -> (Proc, String) {
+    let ready = dir.join("emulator.ready");
+    let _ = std::fs::remove_file(&ready);
+    let mut p = spawn(
+        "plant-emulator",
+        Command::new(emulator_bin())
+            .arg("--scenario")
+            .arg(scenario)
+            .args(["--link", "udpin:127.0.0.1:0"])
+            .arg("--ready-file")
+            .arg(&ready)
+            .arg("--truth")
+            .arg(dir.join("truth.csv"))
+            .arg("--tlog")
+            .arg(dir.join("emulator.tlog"))
+            .arg("--summary")
+            .arg(dir.join("emulator.json"))
+            .args(extra),
+        dir,
+    );
+    let addr = wait_ready(&ready, &mut p);
+    (p, addr)
+}
+
+fn gateway(dir: &Path, args: &[&str]) -> Proc {
+    spawn(
+        "ftc-gateway",
+        Command::new(gateway_bin())
+            .arg("run")
+            .arg("--gains")
+            .arg(gains())
+            .arg("--tlog")
+            .arg(dir.join("gateway.tlog"))
+            .arg("--csv")
+            .arg(dir.join("loop.csv"))
+            .arg("--summary")
+            .arg(dir.join("gateway.json"))
+            .args(args),
+        dir,
+    )
+}
+
+fn peer(args: &[&str]) -> std::process::Output {
+    Command::new(common::python())
+        .arg(common::repo_root().join("scripts/peers/mav_peer.py"))
+        .args(args)
+        .env("MAVLINK20", "1")
+        .output()
+        .expect("running the pymavlink peer")
+}
+
+fn assert_ok(o: &std::process::Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what} failed ({}):\n{}\n{}",
+        o.status,
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// The in-process reference of a lockstep run: the same loop, with measurements and
+/// commands quantised exactly as the bus does (the signal map's encode/decode and the
+/// gateway's final clamp).
+fn reference_run(scenario: &Path, quantise: bool) -> Recording {
+    let s = Scenario::load(scenario).unwrap();
+    let spec = s.plant.spec().clone();
+    let dm = s.plant.design_model();
+    let g = ftc_gateway::gains::Gains::load(gains()).unwrap();
+    let map = bus::signal_map::SignalMap::load(
+        &common::repo_root().join("config/mavlink/helicopter.toml"),
+    )
+    .unwrap();
+    let outs: Vec<&str> = spec.outputs.iter().map(|x| x.name.as_str()).collect();
+    let ins: Vec<&str> = spec.inputs.iter().map(|x| x.name.as_str()).collect();
+    let m = map.resolve(&outs, &ins).unwrap();
+    struct Bus {
+        inner: Box<dyn plants::plant::Controller>,
+        m: bus::signal_map::ResolvedMap,
+        y: Vec<f64>,
+        meas: bus::common::MavMessage,
+        cmd: bus::common::MavMessage,
+        limits: Vec<(f64, f64)>,
+        quantise: bool,
+    }
+    impl plants::plant::Controller for Bus {
+        fn name(&self) -> &str {
+            "bus"
+        }
+        fn step(&mut self, now: plants::time::SimTime, y: &[f64], u: &mut [f64]) {
+            self.y.copy_from_slice(y);
+            if self.quantise {
+                self.m.measurement.round_trip(&mut self.y, &mut self.meas);
+            }
+            self.inner.step(now, &self.y, u);
+            if self.quantise {
+                for (v, (lo, hi)) in u.iter_mut().zip(&self.limits) {
+                    *v = v.clamp(*lo, *hi);
+                }
+                self.m.command.round_trip(u, &mut self.cmd);
+            }
+        }
+    }
+    let mut c = Bus {
+        inner: ftc_gateway::runtime::build_loop(&g, &dm, &spec, s.dt.as_secs_f64()).unwrap(),
+        y: vec![0.0; spec.outputs.len()],
+        meas: m.measurement.kind().empty(),
+        cmd: bus::signal_map::MessageKind::HilActuatorControls.empty(),
+        limits: spec
+            .inputs
+            .iter()
+            .map(|i| (i.min.unwrap(), i.max.unwrap()))
+            .collect(),
+        m,
+        quantise,
+    };
+    let mut sim = Simulator::new(s);
+    sim.run(&mut c, true).1.unwrap()
+}
+
+#[test]
+fn lockstep_over_udp_converges_and_equals_the_in_process_run() {
+    let dir = common::scratch("mav-lockstep");
+    let sc = scenario_path("helicopter-case2.toml");
+    let (mut emu, addr) = emulator(&dir, &sc, &["--clock", "lockstep"]);
+    let mut gw = gateway(
+        &dir,
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--plant-link",
+            &format!("udpout:{addr}"),
+        ],
+    );
+    assert!(
+        emu.wait(Duration::from_secs(300)).success(),
+        "{}",
+        emu.stderr()
+    );
+    assert!(gw.term().success(), "{}", gw.stderr());
+    let e = json(&dir.join("emulator.json"));
+    let g = json(&dir.join("gateway.json"));
+    assert_eq!(e["steps"], 20000);
+    assert_eq!(e["stop_hit"], false, "angles stay off their stops");
+    assert_eq!(e["frames_dropped"], 0);
+    assert_eq!(g["frames_dropped"], 0);
+    assert_eq!(g["steps"], 20000);
+    assert_eq!(
+        g["exit"], "signal",
+        "stopped by SIGTERM, recordings flushed"
+    );
+    let truth = csv(&dir.join("truth.csv"));
+    let lp = csv(&dir.join("loop.csv"));
+    assert_eq!(
+        lp.rows(),
+        20000,
+        "every loop row reached the CSV after SIGTERM"
+    );
+    let fe = fe_rmse(&truth, &lp, 5.0);
+    assert!(
+        fe["input:front_motor_v"] < 0.5,
+        "fault estimate converges: {fe:?}"
+    );
+    // The bus is transparent: bit-identical to the quantised in-process run...
+    let reference = reference_run(&sc, true);
+    for col in [
+        "x:elevation_rad",
+        "x:pitch_rad",
+        "x:travel_rad",
+        "u:front_motor_v",
+        "fault:input:front_motor_v",
+    ] {
+        assert_eq!(
+            truth.column(col),
+            reference.column(col),
+            "{col} differs from the in-process run"
+        );
+    }
+    // ...and within f32 quantisation of the pure f64 run.
+    let pure = reference_run(&sc, false);
+    let (a, b) = (
+        truth.column("x:elevation_rad").unwrap(),
+        pure.column("x:elevation_rad").unwrap(),
+    );
+    let dev = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        dev < 1e-3,
+        "elevation deviates by {dev} rad from the f64 run"
+    );
+    // Both tlogs are complete and pymavlink reads them with every CRC good.
+    let out = dir.join("parse.json");
+    assert_ok(
+        &peer(&[
+            "parse",
+            dir.join("gateway.tlog").to_str().unwrap(),
+            out.to_str().unwrap(),
+        ]),
+        "parse",
+    );
+    let p = json(&out);
+    assert_eq!(p["bad"], 0);
+    assert_eq!(p["types"]["HIL_ACTUATOR_CONTROLS"], 20000);
+    assert_eq!(p["types"]["HIL_STATE_QUATERNION"], 20000);
+    assert!(p["types"]["NAMED_VALUE_FLOAT"].as_u64().unwrap() >= 2000 * 6);
+}
+
+fn tracking_rms(truth: &Recording, settle: f64) -> f64 {
+    let t = truth.column("t_s").unwrap();
+    let e = truth.column("x:elevation_rad").unwrap();
+    let p = truth.column("x:pitch_rad").unwrap();
+    let (mut s, mut n) = (0.0, 0);
+    for i in 0..t.len() {
+        if t[i] >= settle {
+            s += e[i] * e[i] + p[i] * p[i];
+            n += 1;
+        }
+    }
+    (s / n as f64).sqrt()
+}
+
+#[test]
+fn augment_mode_compensates_the_fault_of_a_pymavlink_controller() {
+    let sc = scenario_path("helicopter-case2.toml");
+    // A: the Python controller flies the emulator alone (the fault goes uncompensated).
+    let dir_a = common::scratch("mav-augment-a");
+    let (mut emu, addr) = emulator(&dir_a, &sc, &[]);
+    let port = addr.rsplit(':').next().unwrap().to_string();
+    let out_a = dir_a.join("fc.json");
+    assert_ok(&peer(&["fc", &port, out_a.to_str().unwrap()]), "fc alone");
+    assert!(
+        emu.wait(Duration::from_secs(60)).success(),
+        "{}",
+        emu.stderr()
+    );
+    let rms_a = tracking_rms(&csv(&dir_a.join("truth.csv")), 5.0);
+    // B: the same controller through the gateway in augment mode.
+    let dir = common::scratch("mav-augment-b");
+    let (mut emu, addr) = emulator(&dir, &sc, &[]);
+    let ready = dir.join("gateway.ready");
+    let mut gw = gateway(
+        &dir,
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--mode",
+            "augment",
+            "--plant-link",
+            &format!("udpout:{addr}"),
+            "--controller-link",
+            "udpin:127.0.0.1:0",
+            "--ready-file",
+            ready.to_str().unwrap(),
+            "--timeout-periods",
+            "2000",
+        ],
+    );
+    let r: Value = serde_json::from_str(&wait_ready(&ready, &mut gw)).unwrap();
+    let fc_port = r["controller"]
+        .as_str()
+        .unwrap()
+        .rsplit(':')
+        .next()
+        .unwrap()
+        .to_string();
+    let out = dir.join("fc.json");
+    assert_ok(
+        &peer(&["fc", &fc_port, out.to_str().unwrap()]),
+        "fc through the gateway",
+    );
+    assert!(
+        emu.wait(Duration::from_secs(60)).success(),
+        "{}",
+        emu.stderr()
+    );
+    assert!(gw.term().success(), "{}", gw.stderr());
+    let truth = csv(&dir.join("truth.csv"));
+    let rms_b = tracking_rms(&truth, 5.0);
+    let g = json(&dir.join("gateway.json"));
+    assert_eq!(g["steps"], 20000);
+    assert_eq!(g["stats"]["baselines"], 20000);
+    assert!(
+        g["stats"]["forwarded"].as_u64().unwrap() >= 20000,
+        "measurements forwarded to the controller"
+    );
+    let fe = fe_rmse(&truth, &csv(&dir.join("loop.csv")), 5.0);
+    assert!(
+        fe["input:front_motor_v"] < 1.0,
+        "fault estimated under a foreign law: {fe:?}"
+    );
+    assert!(
+        rms_b < 0.5 * rms_a,
+        "augment halves the angle error: {rms_b} rad with compensation vs {rms_a} rad without"
+    );
+}
+
+#[test]
+fn failure_injected_from_python_through_the_gateway_is_acknowledged_and_estimated() {
+    let sc = scenario_path("helicopter-case1.toml");
+    let dir = common::scratch("mav-inject");
+    let (mut emu, addr) = emulator(&dir, &sc, &["--failure-injection"]);
+    let ready = dir.join("gateway.ready");
+    let mut gw = gateway(
+        &dir,
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--mode",
+            "augment",
+            "--plant-link",
+            &format!("udpout:{addr}"),
+            "--controller-link",
+            "udpin:127.0.0.1:0",
+            "--ready-file",
+            ready.to_str().unwrap(),
+            "--timeout-periods",
+            "2000",
+        ],
+    );
+    let r: Value = serde_json::from_str(&wait_ready(&ready, &mut gw)).unwrap();
+    let fc_port = r["controller"]
+        .as_str()
+        .unwrap()
+        .rsplit(':')
+        .next()
+        .unwrap()
+        .to_string();
+    let out = dir.join("fc.json");
+    assert_ok(
+        &peer(&[
+            "fc",
+            &fc_port,
+            out.to_str().unwrap(),
+            "--inject-at",
+            "5",
+            "--inject-value",
+            "3",
+        ]),
+        "fc",
+    );
+    assert!(
+        emu.wait(Duration::from_secs(60)).success(),
+        "{}",
+        emu.stderr()
+    );
+    assert!(gw.term().success(), "{}", gw.stderr());
+    let f = json(&out);
+    assert_eq!(f["acks"][0]["result"], 0, "MAV_RESULT_ACCEPTED: {f}");
+    let e = json(&dir.join("emulator.json"));
+    assert_eq!(e["emulator"]["injections_accepted"], 1);
+    let truth = csv(&dir.join("truth.csv"));
+    let lp = csv(&dir.join("loop.csv"));
+    let t = truth.column("t_s").unwrap();
+    let fa = truth.column("fault:input:front_motor_v").unwrap();
+    for (ti, v) in t.iter().zip(&fa) {
+        if *ti > 5.1 {
+            assert!((v - 3.0).abs() < 1e-9, "t = {ti}: true fault {v}");
+        }
+        if *ti < 4.9 {
+            assert_eq!(*v, 0.0);
+        }
+    }
+    let fe = fe_rmse(&truth, &lp, 10.0);
+    assert!(
+        fe["input:front_motor_v"] < 0.5,
+        "the injected 3 V offset is estimated: {fe:?}"
+    );
+}
+
+#[test]
+fn injection_is_denied_unless_enabled_and_unsupported_when_unmappable() {
+    let sc = scenario_path("helicopter-case1.toml");
+    for (flag, want) in [(false, [2, 2]), (true, [0, 3])] {
+        let dir = common::scratch(&format!("mav-deny-{flag}"));
+        let mut extra = vec!["--clock", "realtime", "--max-steps", "3000"];
+        if flag {
+            extra.push("--failure-injection");
+        }
+        let (mut emu, addr) = emulator(&dir, &sc, &extra);
+        let port = addr.rsplit(':').next().unwrap().to_string();
+        let out = dir.join("inject.json");
+        assert_ok(&peer(&["inject", &port, out.to_str().unwrap()]), "inject");
+        let r = json(&out);
+        assert_eq!(
+            r["results"],
+            serde_json::json!(want),
+            "failure injection enabled: {flag}"
+        );
+        assert!(emu.term().success(), "{}", emu.stderr());
+        let e = json(&dir.join("emulator.json"));
+        assert_eq!(e["clock"], "realtime");
+        assert!(
+            e["deadline"]["ticks"].as_u64().unwrap() > 10,
+            "deadline statistics kept: {e}"
+        );
+    }
+}
+
+#[test]
+fn bad_input_is_dropped_and_link_loss_triggers_failsafe_and_recovery() {
+    let dir = common::scratch("mav-bad-input");
+    let ready = dir.join("gateway.ready");
+    let mut gw = gateway(
+        &dir,
+        &[
+            "--plant",
+            "helicopter",
+            "--dt-s",
+            "0.005",
+            "--clock",
+            "realtime",
+            "--plant-link",
+            "udpin:127.0.0.1:0",
+            "--plant-system-id",
+            "1",
+            "--ready-file",
+            ready.to_str().unwrap(),
+            "--failsafe",
+            "hold",
+            "--timeout-periods",
+            "40",
+        ],
+    );
+    let r: Value = serde_json::from_str(&wait_ready(&ready, &mut gw)).unwrap();
+    let port = r["plant"]
+        .as_str()
+        .unwrap()
+        .rsplit(':')
+        .next()
+        .unwrap()
+        .to_string();
+    let out = dir.join("plant.json");
+    assert_ok(
+        &peer(&["plant", &port, out.to_str().unwrap()]),
+        "fake plant",
+    );
+    assert!(gw.term().success(), "{}", gw.stderr());
+    let p = json(&out);
+    let g = json(&dir.join("gateway.json"));
+    // The gateway's own traffic is clean, in sequence and at the expected rates.
+    assert_eq!(p["bad_crc"], 0, "{p}");
+    assert_eq!(p["seq_gaps"], 0, "{p}");
+    let dur = p["duration_s"].as_f64().unwrap();
+    let hb = p["by_type"]["HEARTBEAT"].as_u64().unwrap() as f64;
+    assert!(
+        hb >= dur - 1.5 && hb <= dur + 1.5,
+        "about 1 Hz heartbeat: {hb} in {dur} s"
+    );
+    assert!(p["by_type"]["NAMED_VALUE_FLOAT"].as_u64().unwrap() > 0);
+    let by = &p["commands_by_phase"];
+    let run = by["run"].as_u64().unwrap_or(0);
+    assert!(run > 200, "a command per measurement while running: {run}");
+    assert!(
+        by["junk"].as_u64().unwrap_or(0) > 100,
+        "the loop keeps running through junk: {by}"
+    );
+    assert!(
+        by["silent"].as_u64().unwrap_or(0) > 50,
+        "failsafe commands during the outage: {by}"
+    );
+    assert!(by["resumed"].as_u64().unwrap_or(0) > 100, "recovery: {by}");
+    // The link events the peer saw, by phase: the failsafe starts in the silence (not
+    // during the junk, which carries good measurements too) and ends when data resumes.
+    let texts: Vec<(String, String)> = p["statustext"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| {
+            (
+                x[0].as_str().unwrap().to_string(),
+                x[1].as_str().unwrap().to_string(),
+            )
+        })
+        .collect();
+    let events: Vec<(&str, &str)> = texts
+        .iter()
+        .filter_map(|(ph, t)| {
+            let kind = if t.contains("no measurement") {
+                "lost"
+            } else if t.contains("back after") {
+                "back"
+            } else {
+                return None;
+            };
+            Some((ph.as_str(), kind))
+        })
+        .collect();
+    assert_eq!(events.first(), Some(&("silent", "lost")), "{texts:?}");
+    assert_eq!(events.get(1), Some(&("resumed", "back")), "{texts:?}");
+    // The peer's own end is a last outage (seen in its tail, or after it quit).
+    assert!(events.len() <= 3, "{texts:?}");
+    // Every kind of bad input was counted and dropped, and the counters are visible.
+    let rx = &g["rx_plant"];
+    for k in ["truncated", "bad_crc", "unknown_id"] {
+        assert!(rx[k].as_u64().unwrap() > 0, "{k} not counted: {rx}");
+    }
+    assert!(rx["junk_bytes"].as_u64().unwrap() > 1000, "{rx}");
+    assert!(g["stats"]["wrong_source"].as_u64().unwrap() > 0, "{g}");
+    assert!(g["stats"]["invalid_values"].as_u64().unwrap() > 0, "{g}");
+    assert!(g["frames_dropped"].as_u64().unwrap() > 0);
+    assert_eq!(g["failsafe_recoveries"], 1, "{g}");
+    let entries = g["failsafe_entries"].as_u64().unwrap();
+    assert!(
+        entries == 1 || entries == 2,
+        "one outage, plus the peer's end: {g}"
+    );
+    let lost: Vec<&str> = g["announcements"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|a| a.as_str())
+        .filter(|a| a.contains("no measurement") || a.contains("back after"))
+        .collect();
+    assert_eq!(lost.len() as u64, entries + 1, "announced: {lost:?}");
+    assert!(lost[0].contains("failsafe hold"), "{lost:?}");
+    assert!(
+        g["deadline"]["ticks"].as_u64().unwrap() > 100,
+        "deadline statistics: {g}"
+    );
+}
+
+#[test]
+fn signing_and_the_hil_flag_gate_the_link() {
+    let sc = scenario_path("helicopter-case1.toml");
+    let key = "42".repeat(32);
+    // Same key on both sides: the run completes, every frame signed.
+    let dir = common::scratch("mav-signed");
+    let (mut emu, addr) = emulator(&dir, &sc, &["--max-steps", "2000", "--signing-key", &key]);
+    let mut gw = gateway(
+        &dir,
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--plant-link",
+            &format!("udpout:{addr}"),
+            "--signing-key",
+            &key,
+        ],
+    );
+    assert!(
+        emu.wait(Duration::from_secs(60)).success(),
+        "{}",
+        emu.stderr()
+    );
+    assert!(gw.term().success(), "{}", gw.stderr());
+    let g = json(&dir.join("gateway.json"));
+    assert_eq!(g["steps"], 2000);
+    let tlog = std::fs::read(dir.join("gateway.tlog")).unwrap();
+    let recs = bus::tlog::read_tlog(&tlog).unwrap();
+    assert!(
+        recs.iter().all(|(_, f)| f[2] & 1 == 1),
+        "every frame carries a signature"
+    );
+    // Another key: nothing verifies, the gateway never commands, the emulator gives up.
+    let dir = common::scratch("mav-wrong-key");
+    let (mut emu, addr) = emulator(&dir, &sc, &["--peer-timeout-s", "2", "--signing-key", &key]);
+    let mut gw = gateway(
+        &dir,
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--plant-link",
+            &format!("udpout:{addr}"),
+            "--signing-key",
+            &"17".repeat(32),
+        ],
+    );
+    assert!(!emu.wait(Duration::from_secs(60)).success());
+    assert!(gw.term().success(), "{}", gw.stderr());
+    let g = json(&dir.join("gateway.json"));
+    assert_eq!(g["stats"]["commands_sent"], 0);
+    assert_eq!(g["steps"], 0, "{g}");
+    // The emulator heard only forged frames: it never streamed, and says why it gave up
+    // (the rejected heartbeats do not restart its 2 s wait).
+    let err = emu.stderr();
+    assert!(err.contains("no peer spoke a valid frame"), "{err}");
+    assert!(err.contains("bad_signature"), "{err}");
+    // A plant without MAV_MODE_FLAG_HIL_ENABLED gets no actuator commands.
+    let dir = common::scratch("mav-no-hil");
+    let (mut emu, addr) = emulator(&dir, &sc, &["--peer-timeout-s", "2", "--no-hil-flag"]);
+    let mut gw = gateway(
+        &dir,
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--plant-link",
+            &format!("udpout:{addr}"),
+        ],
+    );
+    assert!(
+        !emu.wait(Duration::from_secs(60)).success(),
+        "the emulator waits in vain"
+    );
+    assert!(gw.term().success(), "{}", gw.stderr());
+    let g = json(&dir.join("gateway.json"));
+    assert_eq!(g["stats"]["commands_sent"], 0);
+    assert!(g["stats"]["refused_no_hil"].as_u64().unwrap() > 0, "{g}");
+    assert!(
+        g["announcements"][0]
+            .as_str()
+            .unwrap()
+            .contains("HIL_ENABLED"),
+        "{g}"
+    );
+}
+
+#[test]
+fn bad_configuration_exits_with_code_2_and_names_the_problem() {
+    let out = Command::new(gateway_bin())
+        .args([
+            "run",
+            "--plant",
+            "helicopter",
+            "--strategy",
+            "simultaneous",
+            "--plant-link",
+            "udpout:nowhere",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("expected HOST:PORT"));
+    let out = Command::new(gateway_bin())
+        .args([
+            "run",
+            "--plant",
+            "helicopter",
+            "--mode",
+            "augment",
+            "--strategy",
+            "simultaneous",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("controller_link"));
+    let out = Command::new(emulator_bin())
+        .args(["--scenario"])
+        .arg(scenario_path("helicopter-case1.toml"))
+        .args(["--signing-key", "xyz"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("64 hex digits"));
+}

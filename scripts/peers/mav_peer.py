@@ -1,0 +1,231 @@
+#!/usr/bin/env python3
+"""Independent MAVLink 2 peers for the gateway's cross-process tests (pymavlink, common dialect).
+
+  mav_peer.py fc PORT OUT.json [--inject-at S --inject-value V]
+      A "real flight controller" for augment mode: connects to the gateway's controller
+      link (udpout:127.0.0.1:PORT), answers every HIL_STATE_QUATERNION with its own PD law
+      as HIL_ACTUATOR_CONTROLS (time_usec echoed, LOCKSTEP flag), optionally injects
+      MAV_CMD_INJECT_FAILURE (motor 1, WRONG, param5 = V) at sim time S and records the ACK.
+  mav_peer.py plant PORT OUT.json
+      A fake plant in real time (200 Hz) dialling the gateway's plant link (udpin:PORT): HEARTBEAT with
+      HIL_ENABLED, measurements, then bad input (truncated, bad CRC, unknown id, wrong
+      system id, NaN, a junk flood), a 1.5 s silence (link loss), and resumed data. Checks
+      the gateway's traffic: CRCs, sequence numbers, message rates, failsafe commands.
+  mav_peer.py inject PORT OUT.json
+      Talks straight to an emulator (udpin port): heartbeat, then MAV_CMD_INJECT_FAILURE,
+      reports the COMMAND_ACK result.
+  mav_peer.py parse FILE.tlog OUT.json
+      pymavlink's parse rate on a tlog (the benchmark's peer figure) and CRC check.
+
+Writes a JSON report; exits non-zero on protocol errors it can see itself.
+"""
+import json
+import math
+import os
+import socket
+import struct
+import sys
+import time
+
+os.environ.setdefault("MAVLINK20", "1")
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mav  # noqa: E402
+
+
+def quat_to_euler(q):
+    w, x, y, z = q
+    n = math.sqrt(w * w + x * x + y * y + z * z) or 1.0
+    w, x, y, z = w / n, x / n, y / n, z / n
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))
+    pitch = math.asin(max(-1.0, min(1.0, 2 * (w * y - z * x))))
+    yaw = math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z))
+    return roll, pitch, yaw
+
+
+def body_to_euler_rates(roll, pitch, p, q, r):
+    a = q * math.sin(roll) + r * math.cos(roll)
+    return (p + a * math.tan(pitch), q * math.cos(roll) - r * math.sin(roll), a / math.cos(pitch))
+
+
+def fc(port, out, inject_at=None, inject_value=0.0):
+    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=2, source_component=1)
+    conn.mav.heartbeat_send(mav.MAV_TYPE_HELICOPTER, mav.MAV_AUTOPILOT_GENERIC, mav.MAV_MODE_FLAG_HIL_ENABLED, 0, mav.MAV_STATE_ACTIVE)
+    steps, acks, texts = 0, [], []
+    injected = False
+    last = time.time()
+    while True:
+        m = conn.recv_match(blocking=True, timeout=3.0)
+        if m is None:
+            if steps > 0 or time.time() - last > 20:
+                break
+            conn.mav.heartbeat_send(mav.MAV_TYPE_HELICOPTER, mav.MAV_AUTOPILOT_GENERIC, mav.MAV_MODE_FLAG_HIL_ENABLED, 0, mav.MAV_STATE_ACTIVE)
+            continue
+        t = m.get_type()
+        if t == "COMMAND_ACK":
+            acks.append({"command": m.command, "result": m.result})
+        elif t == "STATUSTEXT":
+            texts.append(m.text)
+            if "run complete" in m.text:
+                break
+        elif t == "HIL_STATE_QUATERNION":
+            roll, pitch, _ = quat_to_euler(m.attitude_quaternion)
+            dr, dp, _ = body_to_euler_rates(roll, pitch, m.rollspeed, m.pitchspeed, m.yawspeed)
+            elev, pit, delev, dpit = pitch, roll, dp, dr
+            vs = -11.0 * elev - 11.0 * delev
+            vd = -10.0 * pit - 3.3 * dpit
+            vf, vb = (vs + vd) / 2, (vs - vd) / 2
+            ctl = [max(-1.0, min(1.0, vf / 12.0)), max(-1.0, min(1.0, vb / 12.0))] + [0.0] * 14
+            conn.mav.hil_actuator_controls_send(m.time_usec, ctl, mav.MAV_MODE_FLAG_HIL_ENABLED, mav.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP)
+            steps += 1
+            if inject_at is not None and not injected and m.time_usec >= inject_at * 1e6:
+                injected = True
+                conn.mav.command_long_send(1, 1, mav.MAV_CMD_INJECT_FAILURE, 0,
+                                           mav.FAILURE_UNIT_SYSTEM_MOTOR, mav.FAILURE_TYPE_WRONG, 1, 0, inject_value, 0, 0)
+    json.dump({"steps": steps, "acks": acks, "statustext": texts}, open(out, "w"))
+
+
+def plant(port, out):
+    """Fake plant dialling the gateway's plant link (udpin on the gateway side)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.001)
+    m = mav.MAVLink(None, srcSystem=1, srcComponent=1)
+    peer = ("127.0.0.1", port)
+
+    def send(msg):
+        sock.sendto(msg.pack(m), peer)
+
+    parser = mav.MAVLink(None)
+    parser.robust_parsing = True
+    stats = {"by_type": {}, "bad_crc": 0, "seq_gaps": 0, "frames": 0, "commands": [], "statustext": []}
+    last_seq = {}
+
+    def drain(phase):
+        while True:
+            try:
+                data, _ = sock.recvfrom(65536)
+            except socket.timeout:
+                return
+            for msg in parser.parse_buffer(data) or []:
+                stats["frames"] += 1
+                if msg.get_type() == "BAD_DATA":
+                    stats["bad_crc"] += 1
+                    continue
+                key = (msg.get_srcSystem(), msg.get_srcComponent())
+                seq = msg.get_seq()
+                if key in last_seq and seq != (last_seq[key] + 1) % 256:
+                    stats["seq_gaps"] += 1
+                last_seq[key] = seq
+                t = msg.get_type()
+                stats["by_type"][t] = stats["by_type"].get(t, 0) + 1
+                if t == "HIL_ACTUATOR_CONTROLS":
+                    stats["commands"].append((phase, time.time(), list(msg.controls[:2]), msg.flags))
+                elif t == "STATUSTEXT":
+                    stats["statustext"].append((phase, msg.text))
+
+    def measurement(k, nan=False, inf=False):
+        q = [1.0, 0.0, 0.0, 0.0]
+        rates = [0.0, float("inf") if inf else 0.0, float("nan") if nan else 0.0]
+        return mav.MAVLink_hil_state_quaternion_message(k * 5000, q, *rates, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0)
+
+    hb = mav.MAVLink_heartbeat_message(mav.MAV_TYPE_HELICOPTER, mav.MAV_AUTOPILOT_INVALID,
+                                       mav.MAV_MODE_FLAG_HIL_ENABLED | mav.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 0, mav.MAV_STATE_ACTIVE, 3)
+    send(hb)
+    k = 0
+    t0 = time.time()
+    phases = [("run", 2.0), ("junk", 1.0), ("silent", 1.5), ("resumed", 1.5)]
+    start = t0
+    junk_sent = {}
+    for phase, length in phases:
+        next_hb = 0
+        while time.time() - start < length:
+            now = time.time()
+            if now >= next_hb and phase != "silent":
+                send(hb)
+                next_hb = now + 1.0
+            if phase != "silent":
+                send(measurement(k))
+                k += 1
+            if phase == "junk" and k % 10 == 0:
+                good = measurement(k).pack(m)
+                sock.sendto(good[:len(good) - 5], peer)  # truncated
+                bad = bytearray(good)
+                bad[-1] ^= 0xFF
+                sock.sendto(bytes(bad), peer)  # bad CRC
+                unk = bytearray(good)
+                unk[7:10] = b"\xab\xcd\x00"
+                sock.sendto(bytes(unk), peer)  # unknown message id
+                other = mav.MAVLink(None, srcSystem=77, srcComponent=1)
+                sock.sendto(measurement(k).pack(other), peer)  # wrong system id
+                sock.sendto(measurement(k, nan=True).pack(m), peer)  # NaN field
+                sock.sendto(measurement(k, inf=True).pack(m), peer)  # infinite field
+                sock.sendto(os.urandom(300), peer)  # junk flood
+                for name in ("truncated", "bad_crc", "unknown_id", "wrong_system", "nan", "inf", "junk"):
+                    junk_sent[name] = junk_sent.get(name, 0) + 1
+            drain(phase)
+            time.sleep(max(0.0, 0.005 - (time.time() - now)))
+        start = time.time()
+    t_total = time.time() - t0
+    for _ in range(200):
+        drain("tail")
+    by_phase = {}
+    for phase, _, _, _ in stats["commands"]:
+        by_phase[phase] = by_phase.get(phase, 0) + 1
+    stats["commands_by_phase"] = by_phase
+    stats["junk_sent"] = junk_sent
+    stats["measurements_sent"] = k
+    stats["duration_s"] = t_total
+    stats["commands"] = stats["commands"][-5:]
+    json.dump(stats, open(out, "w"))
+
+
+def inject(port, out):
+    conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=9, source_component=1)
+    conn.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
+    results = []
+    for unit, ftype, inst in [(mav.FAILURE_UNIT_SYSTEM_MOTOR, mav.FAILURE_TYPE_STUCK, 1),
+                              (mav.FAILURE_UNIT_SENSOR_GPS, mav.FAILURE_TYPE_OFF, 0)]:
+        conn.mav.command_long_send(1, 1, mav.MAV_CMD_INJECT_FAILURE, 0, unit, ftype, inst, 0, 0, 0, 0)
+        t_end = time.time() + 5
+        got = None
+        while time.time() < t_end and got is None:
+            msg = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.5)
+            if msg is not None and msg.command == mav.MAV_CMD_INJECT_FAILURE:
+                got = msg.result
+        results.append(got)
+    json.dump({"results": results}, open(out, "w"))
+
+
+def parse(path, out):
+    data = open(path, "rb").read()
+    mlog = mavutil.mavlink_connection(path, dialect="common")
+    t0 = time.perf_counter()
+    n, bad, types = 0, 0, {}
+    while True:
+        msg = mlog.recv_match()
+        if msg is None:
+            break
+        if msg.get_type() == "BAD_DATA":
+            bad += 1
+            continue
+        n += 1
+        types[msg.get_type()] = types.get(msg.get_type(), 0) + 1
+    dt = time.perf_counter() - t0
+    json.dump({"messages": n, "bad": bad, "types": types, "seconds": dt, "messages_per_second": n / dt if dt else 0,
+               "bytes": len(data)}, open(out, "w"))
+
+
+if __name__ == "__main__":
+    cmd = sys.argv[1]
+    if cmd == "fc":
+        at = float(sys.argv[sys.argv.index("--inject-at") + 1]) if "--inject-at" in sys.argv else None
+        val = float(sys.argv[sys.argv.index("--inject-value") + 1]) if "--inject-value" in sys.argv else 0.0
+        fc(int(sys.argv[2]), sys.argv[3], at, val)
+    elif cmd == "plant":
+        plant(int(sys.argv[2]), sys.argv[3])
+    elif cmd == "inject":
+        inject(int(sys.argv[2]), sys.argv[3])
+    elif cmd == "parse":
+        parse(sys.argv[2], sys.argv[3])
+    else:
+        sys.exit(f"unknown command {cmd}")
