@@ -167,12 +167,17 @@ fn emulator(dir: &Path, scenario: &Path, extra: &[&str]) -> (Proc, String) {
 }
 
 fn gateway(dir: &Path, args: &[&str]) -> Proc {
+    let mut with_gains = vec!["--gains", gains().to_str().unwrap()];
+    with_gains.extend_from_slice(args);
+    gateway_raw(dir, &with_gains)
+}
+
+/// The gateway with only `args` (gains or strategy among them) and the recordings.
+fn gateway_raw(dir: &Path, args: &[&str]) -> Proc {
     spawn(
         "ftc-gateway",
         Command::new(gateway_bin())
             .arg("run")
-            .arg("--gains")
-            .arg(gains())
             .arg("--tlog")
             .arg(dir.join("gateway.tlog"))
             .arg("--csv")
@@ -207,12 +212,20 @@ fn assert_ok(o: &std::process::Output, what: &str) {
 /// commands quantised exactly as the bus does (the signal map's encode/decode and the
 /// gateway's final clamp).
 fn reference_run(scenario: &Path, quantise: bool) -> Recording {
+    reference_run_with(scenario, gains(), quantise)
+}
+
+/// [`reference_run`] with a gains file; the loop is what `run` builds
+/// (`build_plant_loop` on the plant as the designer knows it).
+fn reference_run_with(scenario: &Path, gains: &Path, quantise: bool) -> Recording {
     let s = Scenario::load(scenario).unwrap();
     let spec = s.plant.spec().clone();
-    let dm = s.plant.design_model();
-    let g = ftc_gateway::gains::Gains::load(gains()).unwrap();
+    let dm = s.design_model();
+    let g = ftc_gateway::gains::Gains::load(gains).unwrap();
     let map = bus::signal_map::SignalMap::load(
-        &common::repo_root().join("config/mavlink/helicopter.toml"),
+        &common::repo_root()
+            .join("config/mavlink")
+            .join(format!("{}.toml", spec.name)),
     )
     .unwrap();
     let outs: Vec<&str> = spec.outputs.iter().map(|x| x.name.as_str()).collect();
@@ -246,7 +259,13 @@ fn reference_run(scenario: &Path, quantise: bool) -> Recording {
         }
     }
     let mut c = Bus {
-        inner: ftc_gateway::runtime::build_loop(&g, &dm, &spec, s.dt.as_secs_f64()).unwrap(),
+        inner: ftc_gateway::runtime::build_plant_loop(
+            &g,
+            &dm,
+            s.model_plant.as_ref(),
+            s.dt.as_secs_f64(),
+        )
+        .unwrap(),
         y: vec![0.0; spec.outputs.len()],
         meas: m.measurement.kind().empty(),
         cmd: bus::signal_map::MessageKind::HilActuatorControls.empty(),
@@ -789,4 +808,90 @@ fn bad_configuration_exits_with_code_2_and_names_the_problem() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("64 hex digits"));
+}
+
+#[test]
+fn wind_turbine_pitch_ftc_runs_through_the_gateway_in_lockstep() {
+    // Chapter 8's pitch FTC on the 4.8 MW benchmark over MAVLink: HIL_SENSOR in,
+    // HIL_ACTUATOR_CONTROLS out, designed at start-up from `--strategy pitch-ftc`.
+    let dir = common::scratch("mav-wind-turbine");
+    let sc = scenario_path("wind-turbine-low-pressure.toml");
+    let (mut emu, addr) = emulator(&dir, &sc, &[]);
+    let mut gw = gateway_raw(
+        &dir,
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--strategy",
+            "pitch-ftc",
+            "--plant-link",
+            &format!("udpout:{addr}"),
+        ],
+    );
+    assert!(
+        emu.wait(Duration::from_secs(300)).success(),
+        "{}",
+        emu.stderr()
+    );
+    assert!(gw.term().success(), "{}", gw.stderr());
+    let e = json(&dir.join("emulator.json"));
+    let g = json(&dir.join("gateway.json"));
+    assert_eq!(e["steps"], 60000);
+    assert_eq!(g["steps"], 60000);
+    assert_eq!(e["frames_dropped"], 0);
+    assert_eq!(g["frames_dropped"], 0);
+    assert!(g["gains"].as_str().unwrap().starts_with("pitch-ftc"), "{g}");
+    assert!(
+        g["published"]
+            .as_array()
+            .unwrap()
+            .contains(&serde_json::json!([
+                "estimate:param:pitch1_omega_n",
+                "wn_1"
+            ])),
+        "{g}"
+    );
+    // Latency pairs each measurement with its answer; the failsafe commands sent after
+    // the emulator finished are not answers.
+    let answers = g["steps"].as_u64().unwrap() + g["stats"]["duplicates"].as_u64().unwrap();
+    assert_eq!(g["latency"]["count"].as_u64().unwrap(), answers, "{g}");
+    // The low-pressure actuator's natural frequency (3.42 rad/s, healthy 11.11) is
+    // estimated from what crossed the bus, on blade 1 only.
+    let lp = csv(&dir.join("loop.csv"));
+    let t = lp.column("t_s").unwrap();
+    let mean_in = |col: &str, a: f64, b: f64| {
+        let v = lp.column(col).unwrap();
+        let w: Vec<f64> = t
+            .iter()
+            .zip(&v)
+            .filter(|(t, _)| **t >= a && **t <= b)
+            .map(|(_, v)| *v)
+            .collect();
+        w.iter().sum::<f64>() / w.len() as f64
+    };
+    let wn1 = mean_in("ctrl:estimate:param:pitch1_omega_n", 250.0, 400.0);
+    let wn2 = mean_in("ctrl:estimate:param:pitch2_omega_n", 250.0, 400.0);
+    assert!((wn1 - 3.42).abs() < 0.35, "blade 1 ω_n estimate {wn1}");
+    assert!(wn2 > 8.0, "blade 2 stays healthy: {wn2}");
+    // The bus is transparent: the same trajectory as the quantised in-process loop with
+    // the gains the gateway designed (from its cache).
+    let cached = std::fs::read_dir(dir.join("cache"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.extension().is_some_and(|x| x == "toml"))
+        .expect("the design was cached");
+    let truth = csv(&dir.join("truth.csv"));
+    let reference = reference_run_with(&sc, &cached, true);
+    for col in [
+        "x:omega_r_rad_s",
+        "x:beta1_rad",
+        "u:beta1_ref_rad",
+        "u:tau_g_ref_nm",
+    ] {
+        assert_eq!(
+            truth.column(col),
+            reference.column(col),
+            "{col} differs from the in-process run"
+        );
+    }
 }

@@ -191,7 +191,9 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared> {
                 None => GatewayFile::default(),
             };
             (
-                s.plant.clone(),
+                // The plant as the designer knows it: a scenario's [model_error] is the
+                // emulator's business, never the gateway's.
+                s.model_plant.clone(),
                 s.plant_ref.clone(),
                 s.dt.as_secs_f64(),
                 f,
@@ -296,8 +298,10 @@ pub fn prepare(args: &RunArgs) -> Result<Prepared> {
         }),
     };
     let law = match cfg.mode {
+        // build_plant_loop: the pitch FTC (gains with a [pitch] table) wraps the plant's
+        // baseline controller; every other artifact gives its FE/FTC loop.
         Mode::Control => Law::Control(
-            crate::runtime::build_loop(&gains, &dm, &spec, dt_s)
+            crate::runtime::build_plant_loop(&gains, &dm, plant.as_ref(), dt_s)
                 .with_context(|| format!("building the loop from {gains_source}"))?,
         ),
         Mode::Augment | Mode::Monitor => Law::Fe(Box::new(
@@ -476,6 +480,11 @@ pub async fn run(args: &RunArgs, mut p: Prepared) -> Result<RunReport> {
     let mut sent = 0u64;
     let mut rows = 0u64;
     let mut t_in = Instant::now();
+    // Latency pairs a measurement with the command that answers it: set when a
+    // measurement (or a resend) is absorbed, cleared by the first command after it, so
+    // timer-driven failsafe commands never count as answers.
+    let mut awaiting_answer = false;
+    let answered_count = |p: &Prepared| p.core.stats.measurements + p.core.stats.duplicates;
     let mut last_plant_data: Option<Instant> = None;
     let spin = Duration::from_micros(args.spin_us);
     let t_start = Instant::now();
@@ -493,8 +502,9 @@ pub async fn run(args: &RunArgs, mut p: Prepared) -> Result<RunReport> {
             let bytes = &o.buf[..o.len];
             if side.link.send(bytes).await.context("sending")? {
                 sent += 1;
-                if o.is_command {
+                if o.is_command && awaiting_answer {
                     latency.record_ns(t_in.elapsed().as_nanos() as u64);
+                    awaiting_answer = false;
                 }
                 if let Some(t) = tlog.as_mut() {
                     t.write_frame(unix_us_now(), bytes)
@@ -537,6 +547,7 @@ pub async fn run(args: &RunArgs, mut p: Prepared) -> Result<RunReport> {
             if let Some(n) = got {
                 t_in = Instant::now();
                 last_plant_data = Some(t_in);
+                let before = answered_count(&p);
                 absorb_plant(
                     &mut p,
                     &mut plant,
@@ -548,6 +559,7 @@ pub async fn run(args: &RunArgs, mut p: Prepared) -> Result<RunReport> {
                     &mut first_arrival,
                     &mut work_overruns,
                 )?;
+                awaiting_answer |= answered_count(&p) > before;
                 continue;
             }
         }
@@ -559,7 +571,9 @@ pub async fn run(args: &RunArgs, mut p: Prepared) -> Result<RunReport> {
                 let n = r.context("receiving on the plant link")?;
                 t_in = Instant::now();
                 last_plant_data = Some(t_in);
+                let before = answered_count(&p);
                 absorb_plant(&mut p, &mut plant, n, &clock, &mut tlog, &mut work, &mut deadline, &mut first_arrival, &mut work_overruns)?;
+                awaiting_answer |= answered_count(&p) > before;
             }
             r = recv_opt(&mut fc) => {
                 let n = r.context("receiving on the controller link")?;
