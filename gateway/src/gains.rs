@@ -171,8 +171,13 @@ pub struct PitchFtcGains {
     pub blades: Vec<PitchBlade>,
     /// Pole λ of the regressor filter λ³/(s + λ)³, rad/s.
     pub filter_pole_rad_s: f64,
-    /// RLS forgetting time constant, s.
+    /// Forgetting time constant of the long-memory estimator, s.
     pub forgetting_time_s: f64,
+    /// Forgetting time constant of the short-memory estimator, s (follows abrupt changes
+    /// and ramps; the bank uses whichever predicts better).
+    pub fast_forgetting_time_s: f64,
+    /// Averaging time of the prediction errors that select between the two, s.
+    pub selection_time_s: f64,
     /// Initial RLS covariance (normalised parameters).
     pub initial_covariance: f64,
     /// Forgetting stops while trace(P) is above this.
@@ -183,10 +188,13 @@ pub struct PitchFtcGains {
     pub a_ratio_bounds: [f64; 2],
     /// Box for ŵ/w₀.
     pub w_ratio_bounds: [f64; 2],
-    /// A fault is declared when max(|â/a₀ − 1|, |ŵ/w₀ − 1|) exceeds this…
+    /// A fault is declared when the long-memory estimate of 1 − ŵ/w₀ exceeds this…
     pub detect_on: f64,
     /// …and cleared below this.
     pub detect_off: f64,
+    /// Compensation dead zone on 1 − ŵ/w₀ (ungated mode): none below the first value,
+    /// full above the second, linear between.
+    pub deadzone: [f64; 2],
     /// How long a crossing must persist before it declares or clears, s.
     pub detect_time_s: f64,
     /// Compensate only while a fault is declared (κ follows the detection); otherwise
@@ -234,6 +242,8 @@ impl PitchFtcGains {
         for (k, v) in [
             ("filter_pole_rad_s", self.filter_pole_rad_s),
             ("forgetting_time_s", self.forgetting_time_s),
+            ("fast_forgetting_time_s", self.fast_forgetting_time_s),
+            ("selection_time_s", self.selection_time_s),
             ("initial_covariance", self.initial_covariance),
             ("max_covariance_trace", self.max_covariance_trace),
             ("detect_on", self.detect_on),
@@ -254,6 +264,13 @@ impl PitchFtcGains {
                     "must be in [0, detect_on = {}), got {}",
                     self.detect_on, self.detect_off
                 ),
+            ));
+        }
+        let [d0, d1] = self.deadzone;
+        if !(d0 >= 0.0 && d1 > d0 && d1 < 1.0) {
+            return Err(bad(
+                "deadzone",
+                format!("need 0 ≤ start < end < 1, got [{d0}, {d1}]"),
             ));
         }
         for (k, [lo, hi]) in [

@@ -42,6 +42,7 @@ fn panels(rec: &Recording, max_panels: usize) -> Vec<Panel> {
             if let Some(k) = cols.iter().position(|x| x == &format!("cmd:{name}")) {
                 series.push((format!("commanded {name}"), k));
             }
+
             out.push(Panel {
                 title: name.to_string(),
                 series,
@@ -65,11 +66,36 @@ fn panels(rec: &Recording, max_panels: usize) -> Vec<Panel> {
             }
         }
     }
+    // A loop that reshapes a baseline command towards a healthy reference (the pitch FTC):
+    // the baseline's command beside the healthy response the loop makes the plant follow.
+    for (j, c) in cols.iter().enumerate() {
+        if let Some(name) = c.strip_prefix("ctrl:reference:") {
+            let mut series = vec![(format!("healthy response {name}"), j)];
+            let stem = name.strip_suffix("_rad").unwrap_or(name);
+            if let Some(k) = cols
+                .iter()
+                .position(|x| x == &format!("ctrl:baseline:{stem}_ref_rad"))
+            {
+                series.push((format!("baseline command {stem}"), k));
+            }
+            out.push(Panel {
+                title: format!("reference {name}"),
+                series,
+            });
+        }
+    }
     for (j, c) in cols.iter().enumerate() {
         if let Some(name) = c.strip_prefix("param:") {
+            let mut series = vec![(format!("true {name}"), j)];
+            if let Some(k) = cols
+                .iter()
+                .position(|x| x == &format!("ctrl:estimate:param:{name}"))
+            {
+                series.push((format!("estimate {name}"), k));
+            }
             out.push(Panel {
                 title: format!("parameter {name}"),
-                series: vec![(name.to_string(), j)],
+                series,
             });
         }
     }

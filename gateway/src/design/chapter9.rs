@@ -447,6 +447,7 @@ pub(super) fn design(ctx: &mut Ctx<'_>) -> Result<Design, DesignError> {
             substeps: None,
         },
         pitch: None,
+        smc: None,
     };
     let report = DesignReport {
         strategy: strategy.name().into(),

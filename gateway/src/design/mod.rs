@@ -4,11 +4,13 @@
 
 pub mod augment;
 mod chapter9;
+pub mod checks;
 pub mod composite;
 pub mod lmis;
 pub mod nonlinear;
 pub mod options;
 pub mod pitch;
+pub mod simultaneous;
 pub mod strategies;
 
 pub use options::DesignOptions;

@@ -73,6 +73,9 @@ pub struct DesignOptions {
     /// Chapter 8 pitch FTC (`pitch-ftc`).
     #[serde(default)]
     pub pitch: super::pitch::PitchOptions,
+    /// Chapter 5 simultaneous designs (`simultaneous-state`, `simultaneous-output`).
+    #[serde(default)]
+    pub simultaneous: super::simultaneous::SimultaneousOptions,
     /// Solver settings.
     #[serde(default)]
     pub solver: SolverOptions,

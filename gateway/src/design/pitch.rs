@@ -14,18 +14,34 @@
 //! actuator driven by the reshaped reference is stable whatever the estimate.
 //!
 //! ```toml
-//! [pitch]
+//! [pitch]                          # the defaults
 //! filter_pole_rad_s = 8.0          # λ of λ³/(s + λ)³
-//! forgetting_time_s = 4.0          # RLS memory
+//! forgetting_time_s = 8.0          # long-memory estimator
+//! fast_forgetting_time_s = 1.5     # short-memory estimator (abrupt faults, ramps)
+//! selection_time_s = 2.0           # prediction-error average choosing between them
+//! initial_covariance = 0.01
 //! max_covariance_trace = 2.0
-//! excitation_threshold = 0.05      # freeze the estimate while the command is still
-//! detect_on = 0.35                 # relative parameter deviation that declares a fault…
+//! excitation_threshold = 0.05      # freeze the estimates while the command is still
+//! a_ratio_bounds = [0.2, 3.0]      # box for â/a₀ …
+//! w_ratio_bounds = [0.05, 2.0]     # … and ŵ/w₀
+//! deadzone = [0.2, 0.4]            # compensate from 1 − ŵ/w₀ = 0.2, fully from 0.4
+//! gate_compensation = false        # true: compensate only while a fault is declared
+//! detect_on = 0.35                 # 1 − ŵ/w₀ (long memory) that declares a fault…
 //! detect_off = 0.2                 # …and clears it,
 //! detect_time_s = 2.0              # each after persisting this long
-//! engage_rate_per_s = 1.0          # compensation weight slew
+//! engage_rate_per_s = 10.0         # compensation weight slew
 //! max_compensation_deg = 10.0      # |u − β_c|
 //! max_reference_rate_deg_s = 30.0
-//! reference_fault = [3.42, 0.9]    # (ω_n, ζ) for the fault weight α̂
+//! reference_fault = [3.42, 0.9]    # (ω_n, ζ) for the fault weight α̂ (optional)
+//! ```
+//!
+//! Defaults chosen on benchmark faults 6 and 7, the low-pressure case and fault-free runs
+//! (18 m/s turbulent wind, 0.2° pitch noise): a single estimator with 4 s memory reached
+//! only 4.1× / 3.5× / 7.3× lower fault-window pitch error than the baseline; the
+//! two-memory bank with the half-period command lead gets 5.2× / 5.7× / 9.5×. The dead
+//! zone keeps healthy blades at ≤ 6·10⁻⁵ rad from their healthy response (detection
+//! gating would keep them at 0 but delays compensation of an abrupt fault by the
+//! persistence time: 4.6× on fault 6).
 //! ```
 #![allow(non_snake_case)]
 
@@ -46,15 +62,24 @@ pub struct PitchOptions {
     /// λ, rad/s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub filter_pole_rad_s: Option<f64>,
-    /// RLS forgetting time constant, s.
+    /// Forgetting time constant of the long-memory estimator, s.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub forgetting_time_s: Option<f64>,
+    /// Forgetting time constant of the short-memory estimator, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fast_forgetting_time_s: Option<f64>,
+    /// Averaging time of the prediction errors selecting between them, s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub selection_time_s: Option<f64>,
     /// Initial covariance.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub initial_covariance: Option<f64>,
     /// Covariance trace cap.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_covariance_trace: Option<f64>,
+    /// Compensation dead zone on 1 − ŵ/w₀.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deadzone: Option<[f64; 2]>,
     /// Excitation threshold of the conditional update.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub excitation_threshold: Option<f64>,
@@ -162,7 +187,9 @@ pub fn pitch_gains(
             })
             .collect(),
         filter_pole_rad_s: o.filter_pole_rad_s.unwrap_or(8.0),
-        forgetting_time_s: o.forgetting_time_s.unwrap_or(4.0),
+        forgetting_time_s: o.forgetting_time_s.unwrap_or(8.0),
+        fast_forgetting_time_s: o.fast_forgetting_time_s.unwrap_or(1.5),
+        selection_time_s: o.selection_time_s.unwrap_or(2.0),
         initial_covariance: o.initial_covariance.unwrap_or(1e-2),
         max_covariance_trace: o.max_covariance_trace.unwrap_or(2.0),
         excitation_threshold: o.excitation_threshold.unwrap_or(0.05),
@@ -171,8 +198,9 @@ pub fn pitch_gains(
         detect_on: o.detect_on.unwrap_or(0.35),
         detect_off: o.detect_off.unwrap_or(0.2),
         detect_time_s: o.detect_time_s.unwrap_or(2.0),
+        deadzone: o.deadzone.unwrap_or([0.2, 0.4]),
         gate_compensation: o.gate_compensation.unwrap_or(false),
-        engage_rate_per_s: o.engage_rate_per_s.unwrap_or(1.0),
+        engage_rate_per_s: o.engage_rate_per_s.unwrap_or(10.0),
         max_compensation_deg: o.max_compensation_deg.unwrap_or(10.0),
         max_reference_rate_deg_s: o.max_reference_rate_deg_s.unwrap_or(30.0),
         reference_min_rad: reference_range.0,

@@ -55,6 +55,10 @@ pub enum Strategy {
     Simultaneous,
     /// Fault-tolerant pitch control with component-fault shape estimation (ch. 8).
     PitchFtc,
+    /// Chapter 5, Theorem 5.2: reduced-order ASUIO + state-feedback adaptive sliding mode.
+    SimultaneousState,
+    /// Chapter 5, Theorem 5.3: full-order ASUIO + output-feedback adaptive sliding mode.
+    SimultaneousOutput,
 }
 
 impl Strategy {
@@ -66,6 +70,8 @@ impl Strategy {
         "iterative",
         "simultaneous",
         "pitch-ftc",
+        "simultaneous-state",
+        "simultaneous-output",
     ];
 
     /// Parse a name.
@@ -77,6 +83,8 @@ impl Strategy {
             "iterative" => Strategy::Iterative,
             "simultaneous" => Strategy::Simultaneous,
             "pitch-ftc" => Strategy::PitchFtc,
+            "simultaneous-state" => Strategy::SimultaneousState,
+            "simultaneous-output" => Strategy::SimultaneousOutput,
             _ => return None,
         })
     }
@@ -90,6 +98,8 @@ impl Strategy {
             Strategy::Iterative => "iterative",
             Strategy::Simultaneous => "simultaneous",
             Strategy::PitchFtc => "pitch-ftc",
+            Strategy::SimultaneousState => "simultaneous-state",
+            Strategy::SimultaneousOutput => "simultaneous-output",
         }
     }
 }
@@ -842,10 +852,23 @@ pub fn design_with(
         d.report.design_time_s = t0.elapsed().as_secs_f64();
         return Ok(d);
     }
-    if strategy == Strategy::Simultaneous {
-        return Err(ctx.unsupported(
-            "the linear simultaneous strategy (chapter 5, Theorems 5.2/5.3) is not implemented yet; chapter 9's applies to Lipschitz nonlinear models".into(),
-        ));
+    if matches!(
+        strategy,
+        Strategy::Simultaneous | Strategy::SimultaneousState | Strategy::SimultaneousOutput
+    ) {
+        if dm.nonlinearity.is_some() {
+            return Err(ctx.unsupported(
+                "the chapter 5 designs are for linear models; use `simultaneous` (chapter 9) on a Lipschitz model".into(),
+            ));
+        }
+        let fb = if strategy == Strategy::SimultaneousState {
+            super::simultaneous::Feedback::State
+        } else {
+            super::simultaneous::Feedback::Output
+        };
+        let mut d = super::simultaneous::design(&mut ctx, fb)?;
+        d.report.design_time_s = t0.elapsed().as_secs_f64();
+        return Ok(d);
     }
     let needs_faults = strategy != Strategy::Nominal;
     if needs_faults && dm.q() == 0 {
@@ -1110,7 +1133,10 @@ pub fn design_with(
                 Ce,
             )
         }
-        Strategy::Simultaneous | Strategy::PitchFtc => unreachable!("dispatched above"),
+        Strategy::Simultaneous
+        | Strategy::PitchFtc
+        | Strategy::SimultaneousState
+        | Strategy::SimultaneousOutput => unreachable!("dispatched above"),
         Strategy::Iterative => {
             let aug = Augmented::new(dm, 2);
             let Ce = opts.ce(aug.ne())?;
@@ -1376,7 +1402,10 @@ pub fn design_with(
                 Strategy::Nominal => "luenberger",
                 Strategy::Separated | Strategy::Sequential => "augmented-luenberger",
                 Strategy::Iterative => "asuio",
-                Strategy::Simultaneous | Strategy::PitchFtc => "asuio",
+                Strategy::Simultaneous
+                | Strategy::PitchFtc
+                | Strategy::SimultaneousState
+                | Strategy::SimultaneousOutput => "asuio",
             }
             .into(),
             N: Rows::from_matrix(&lm.N),
@@ -1395,6 +1424,7 @@ pub fn design_with(
         },
         loop_settings: Default::default(),
         pitch: None,
+        smc: None,
     };
     let report = DesignReport {
         strategy: strategy.name().into(),

@@ -10,6 +10,7 @@ pub mod ftc_loop;
 pub mod nonlinear_loop;
 pub mod observer;
 pub mod pitch_ftc;
+pub mod smc_loop;
 
 pub use augment::AugmentLoop;
 pub use ftc_loop::FtcLoop;
@@ -126,6 +127,9 @@ pub fn build_loop(
     spec: &plants::spec::PlantSpec,
     dt_s: f64,
 ) -> Result<Box<dyn plants::plant::Controller>, crate::gains::GainsError> {
+    if let Some(smc) = &gains.smc {
+        return Ok(Box::new(smc_loop::SmcFtcLoop::new(gains, smc, dm, spec, dt_s)?));
+    }
     let nonlinear = gains.observer.Ng.is_some()
         || gains.controller.sliding.is_some()
         || gains.loop_settings.output_filter_hz.is_some();

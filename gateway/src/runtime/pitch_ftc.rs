@@ -38,11 +38,21 @@
 //! when θ̂ = θ₀. The error `β − β_m` then obeys the faulty actuator's own (stable)
 //! dynamics driven by the estimation error only.
 //!
-//! **Gating.** Compensation is blended in with a weight κ ∈ [0, 1] that slews at
-//! `engage_rate_per_s` towards 1 while a fault is declared and towards 0 otherwise. A fault
-//! is declared when the relative distance of θ̂ from θ₀ exceeds `detect_on` for
-//! `detect_time_s` and cleared after as long below `detect_off` (hysteresis), so fault-free the estimator's noise never reaches the
-//! blades and the announcement gives the maintenance information ch. 8 asks for.
+//! **Two memories.** A short memory follows abrupt faults and ramps, a long one averages
+//! the noise of a steady fault; the bank runs both on the same regressors and uses the
+//! estimate of the one whose a-priori prediction error (averaged over `selection_time_s`)
+//! is smaller. The command is the continuous-time inverse sampled half a period ahead
+//! (`u(t_k) + u̇(t_k)·dt/2`), since the held command would otherwise lag by dt/2.
+//!
+//! **Dead zone and detection.** Compensation is blended in with a weight κ ∈ [0, 1]
+//! slewing at `engage_rate_per_s` towards its target: by default a dead zone on the
+//! estimated stiffness loss `1 − ŵ/w₀` (no compensation within the healthy estimate's
+//! spread, full beyond), or, with `gate_compensation`, 1 while a fault is declared and 0
+//! otherwise. A fault is declared when the long-memory estimate's `1 − ŵ/w₀` exceeds
+//! `detect_on` for `detect_time_s`, and cleared after as long below `detect_off`: one-sided,
+//! because the benchmark's hydraulic faults all lower ω_n while a healthy actuator, fast
+//! against the pitch motion, is weakly identifiable upwards. The announcement gives the
+//! maintenance information ch. 8 asks for.
 //!
 //! **Limits** (always enforced): `|u − β_c| ≤ max_compensation_deg`, the plant's pitch
 //! reference range, and `|u̇| ≤ max_reference_rate_deg_s`.
@@ -147,9 +157,10 @@ struct Blade {
     /// u, and its filtered output: the instruments.
     aux: [f64; 2],
     xi_aux: [f64; 3],
-    /// Normalised estimate (a/a₀, w/w₀) and its covariance.
+    /// The estimator bank (short and long memory) and the estimate in use (normalised
+    /// (a/a₀, w/w₀)), that of the member with the smaller recent prediction error.
+    bank: [Rls; 2],
     theta: [f64; 2],
-    p: [[f64; 2]; 2],
     reference: [f64; 2],
     last_beta: f64,
     last_beta_c: f64,
@@ -158,6 +169,17 @@ struct Blade {
     detected: bool,
     /// Time the deviation has been beyond the declare (or below the clear) threshold, s.
     persist_s: f64,
+}
+
+/// One recursive-IV estimator of the bank.
+#[derive(Clone, Copy, Debug)]
+struct Rls {
+    theta: [f64; 2],
+    p: [[f64; 2]; 2],
+    /// Forgetting factor per period.
+    mu: f64,
+    /// Exponential average of the a-priori squared prediction error.
+    score: f64,
 }
 
 /// The chapter 8 pitch compensator for a bank of blades: feed it the baseline's pitch
@@ -169,7 +191,8 @@ pub struct PitchCompensator {
     filter: Filter3,
     models: Vec<Actuator2>,
     blades: Vec<Blade>,
-    mu: f64,
+    /// Per-period factor of the prediction-error averages of the estimator bank.
+    nu: f64,
     started: bool,
 }
 
@@ -186,8 +209,13 @@ impl PitchCompensator {
                 xi_u: [0.0; 3],
                 aux: [0.0; 2],
                 xi_aux: [0.0; 3],
+                bank: [g.fast_forgetting_time_s, g.forgetting_time_s].map(|t| Rls {
+                    theta: [1.0, 1.0],
+                    p: [[g.initial_covariance, 0.0], [0.0, g.initial_covariance]],
+                    mu: (-dt_s / t).exp(),
+                    score: 0.0,
+                }),
                 theta: [1.0, 1.0],
-                p: [[g.initial_covariance, 0.0], [0.0, g.initial_covariance]],
                 reference: [0.0; 2],
                 last_beta: 0.0,
                 last_beta_c: 0.0,
@@ -205,7 +233,7 @@ impl PitchCompensator {
                 .map(|b| Actuator2::new(b.two_zeta_omega_n, b.omega_n2, dt_s))
                 .collect(),
             blades,
-            mu: (-dt_s / g.forgetting_time_s).exp(),
+            nu: (-dt_s / g.selection_time_s).exp(),
             dt: dt_s,
             g: g.clone(),
             started: false,
@@ -244,14 +272,18 @@ impl PitchCompensator {
                 aux_step(b, self.dt);
                 self.filter.step(&mut b.xi_aux, aux0, b.aux[0]);
                 b.last_beta = beta[i];
-                estimate(b, g, self.mu);
+                estimate(b, g, self.nu);
                 // The healthy reference over the same period, under the command the
                 // baseline held over it.
                 self.models[i].step(&mut b.reference, b.last_beta_c);
                 b.last_beta_c = beta_c[i];
             }
             // Detection with hysteresis, then the compensation weight slews.
-            let dev = (b.theta[0] - 1.0).abs().max((b.theta[1] - 1.0).abs());
+            // One-sided, on the long-memory estimate: the benchmark's hydraulic faults (air
+            // in the oil, low pressure, pump wear) all lower the stiffness ω_n², while a
+            // healthy actuator, fast against the pitch motion, is only weakly identifiable
+            // upwards (its estimate wanders above w₀ without meaning anything).
+            let dev = 1.0 - b.bank[1].theta[1];
             let crossing = if b.detected {
                 dev < g.detect_off
             } else {
@@ -272,17 +304,30 @@ impl PitchCompensator {
                     tracing::info!(blade = i + 1, "pitch actuator fault cleared");
                 }
             }
-            let target = if b.detected || !g.gate_compensation {
-                1.0
+            let target = if g.gate_compensation {
+                if b.detected {
+                    1.0
+                } else {
+                    0.0
+                }
             } else {
-                0.0
+                // Dead zone on the estimate in use: deviations within the healthy
+                // estimate's spread are not acted on, full compensation beyond.
+                ((1.0 - b.theta[1] - g.deadzone[0]) / (g.deadzone[1] - g.deadzone[0]))
+                    .clamp(0.0, 1.0)
             };
             let step = g.engage_rate_per_s * self.dt;
             b.kappa += (target - b.kappa).clamp(-step, step);
             // Model-matching command.
             let (a_hat, w_hat) = (b.theta[0] * b.a0, b.theta[1] * b.w0);
             let [bm, bmd] = b.reference;
+            // The continuous-time inverse u(t), sampled half a period ahead: the command
+            // is held over the period, and holding u(t_k) would lag the reference by dt/2
+            // (measured: a 2–4·10⁻⁴ rad tracking floor on a slowed actuator).
             let inv = bm + ((a_hat - b.a0) * bmd - b.w0 * (bm - beta_c[i])) / w_hat;
+            let bmdd = -b.a0 * bmd - b.w0 * (bm - beta_c[i]);
+            let inv_rate = bmd + ((a_hat - b.a0) * bmdd - b.w0 * bmd) / w_hat;
+            let inv = inv + 0.5 * self.dt * inv_rate;
             let mut c = beta_c[i] + b.kappa * (inv - beta_c[i]);
             c = c.clamp(beta_c[i] - max_comp, beta_c[i] + max_comp);
             if self.started {
@@ -364,7 +409,7 @@ fn aux_step(b: &mut Blade, dt: f64) {
 /// from the noise-free auxiliary model (bootstrap IV): `K = Pζ/(μ + φᵀPζ)`,
 /// `P ← (P − KφᵀP)/μ`.
 #[inline]
-fn estimate(b: &mut Blade, g: &PitchFtcGains, mu: f64) {
+fn estimate(b: &mut Blade, g: &PitchFtcGains, nu: f64) {
     // z = a φ₁ + w φ₂ on the filtered signals, normalised: z = θₙ · (a₀φ₁, w₀φ₂).
     let z = b.xi_beta[2];
     let phi = [-b.xi_beta[1] * b.a0, -(b.xi_beta[0] - b.xi_u[0]) * b.w0];
@@ -375,7 +420,23 @@ fn estimate(b: &mut Blade, g: &PitchFtcGains, mu: f64) {
     if zeta[0].hypot(zeta[1]) < g.excitation_threshold {
         return;
     }
-    let p = &mut b.p;
+    for r in &mut b.bank {
+        let e = z - (r.theta[0] * phi[0] + r.theta[1] * phi[1]);
+        r.score = nu * r.score + (1.0 - nu) * e * e;
+        rls_update(r, g, &phi, &zeta, e);
+    }
+    let best = if b.bank[0].score < b.bank[1].score {
+        0
+    } else {
+        1
+    };
+    b.theta = b.bank[best].theta;
+}
+
+/// One instrumental-variable update of `r` with a-priori error `e`.
+#[inline]
+fn rls_update(r: &mut Rls, g: &PitchFtcGains, phi: &[f64; 2], zeta: &[f64; 2], e: f64) {
+    let (mu, p) = (r.mu, &mut r.p);
     let pz = [
         p[0][0] * zeta[0] + p[0][1] * zeta[1],
         p[1][0] * zeta[0] + p[1][1] * zeta[1],
@@ -390,9 +451,8 @@ fn estimate(b: &mut Blade, g: &PitchFtcGains, mu: f64) {
         return;
     }
     let k = [pz[0] / denom, pz[1] / denom];
-    let e = z - (b.theta[0] * phi[0] + b.theta[1] * phi[1]);
-    b.theta[0] += k[0] * e;
-    b.theta[1] += k[1] * e;
+    r.theta[0] += k[0] * e;
+    r.theta[1] += k[1] * e;
     // Forgetting only while the trace is below its cap.
     let f = if p[0][0] + p[1][1] < g.max_covariance_trace {
         1.0 / mu
@@ -409,8 +469,8 @@ fn estimate(b: &mut Blade, g: &PitchFtcGains, mu: f64) {
             (p[1][1] - k[1] * phip[1]) * f,
         ],
     ];
-    b.theta[0] = b.theta[0].clamp(g.a_ratio_bounds[0], g.a_ratio_bounds[1]);
-    b.theta[1] = b.theta[1].clamp(g.w_ratio_bounds[0], g.w_ratio_bounds[1]);
+    r.theta[0] = r.theta[0].clamp(g.a_ratio_bounds[0], g.a_ratio_bounds[1]);
+    r.theta[1] = r.theta[1].clamp(g.w_ratio_bounds[0], g.w_ratio_bounds[1]);
 }
 
 /// The wind turbine's pitch FTC loop in the simulator: the plant's baseline controller

@@ -212,8 +212,11 @@ fn dc_motor_params() -> Vec<ParamSpec> {
 /// Chapter 5 Example 1, DC motor with additive actuator and sensor faults (5.85)/(5.86):
 /// x = [i_a; ω], A = [−Ra/La −Kv/La; Km/Ji −B0/Ji], B = [1/La; 0], D = [0; 1] (d = −T_l/J_i),
 /// C = I₂, F_a = [1/(10 La); 0] = B/10, F_s = [−1; 2]. ΔA = [0 σ_v; σ_m 0] with
-/// |σ| ≤ α = 0.01 for design (M₀ = [0 α; α 0], N₀ = I₂; the other layout reading gives the
-/// same LMIs); the simulated σ_v = σ_m = −0.01 is `delta = −0.01`.
+/// |σ| ≤ α = 0.01 for design, factorised M₀ = [0 1; 1 0], N₀ = α·I₂. The digest reads the
+/// garbled layout as M₀ = α[0 1; 1 0], N₀ = I₂ and calls the readings equivalent; they are
+/// not ((5.40) weighs 2N₀ᵀN₀ and PΓ₁M₀ against unit blocks): only α in N₀ reproduces the
+/// printed optima γ_s = 0.505 and γ_o = 0.5808 (the other gives 0.7807 and 0.8280). The
+/// simulated σ_v = σ_m = −0.01 is `delta = −0.01`.
 pub fn dc_motor() -> LinearPlant {
     let f = LinearPlantFile {
         name: "dc-motor".into(),
@@ -229,8 +232,8 @@ pub fn dc_motor() -> LinearPlant {
             D: Some(m(&[&[0.0], &[1.0]])),
             F: Some(m(&[&[0.0], &[0.0]])),
             Fs: Some(m(&[&[-1.0], &[2.0]])),
-            M: Some(m(&[&[0.0, 0.01], &[0.01, 0.0]])),
-            N: Some(eye(2)),
+            M: Some(m(&[&[0.0, 1.0], &[1.0, 0.0]])),
+            N: Some(scale(&eye(2), 0.01)),
             uncertainty_direction: Some(m(&[&[0.0, 1.0], &[1.0, 0.0]])),
             ..Default::default()
         },
@@ -256,7 +259,7 @@ pub fn dc_motor() -> LinearPlant {
     };
     let mut data = build(
         f,
-        "eqs. (5.85)–(5.86); M0 = [0 0.01; 0.01 0], N0 = I2; ΔA direction [0 1; 1 0]",
+        "eqs. (5.85)–(5.86); M0 = [0 1; 1 0], N0 = 0.01 I2 (the split that reproduces γ_s = 0.505, γ_o = 0.5808); ΔA direction [0 1; 1 0]",
     );
     data.spec.parameters = dc_motor_params();
     let params = data.spec.parameters.iter().map(|p| p.nominal).collect();
@@ -273,8 +276,9 @@ pub fn dc_motor() -> LinearPlant {
 /// (first row +24, +12, confirmed by the printed observer matrices), B = [20; 0],
 /// D = [0; 1], C = I₂, ΔA = [0 0.01; 0.01 0] (`delta = 0.01`). The loss θ(t) is an
 /// `actuator-loe` fault on the input; the fictitious fault f_m = −θu enters through
-/// F_m = B. The book gives no M₀/N₀ for this example: M₀ = 0.01·[0 1; 1 0], N₀ = I₂ is
-/// assumed (the Example 1 pattern).
+/// F_m = B. The book gives no M₀/N₀ for this example: the Example 1 pattern
+/// M₀ = [0 1; 1 0], N₀ = 0.01·I₂ is assumed; with it (5.80) gives γ_o = 0.5049 for both
+/// printed cases, as the book prints.
 pub fn loe_example() -> LinearPlant {
     let f = LinearPlantFile {
         name: "loe-example".into(),
@@ -287,8 +291,8 @@ pub fn loe_example() -> LinearPlant {
             C: eye(2),
             D: Some(m(&[&[0.0], &[1.0]])),
             F: Some(m(&[&[20.0], &[0.0]])),
-            M: Some(m(&[&[0.0, 0.01], &[0.01, 0.0]])),
-            N: Some(eye(2)),
+            M: Some(m(&[&[0.0, 1.0], &[1.0, 0.0]])),
+            N: Some(scale(&eye(2), 0.01)),
             uncertainty_direction: Some(m(&[&[0.0, 1.0], &[1.0, 0.0]])),
             ..Default::default()
         },
@@ -301,7 +305,7 @@ pub fn loe_example() -> LinearPlant {
     };
     LinearPlant::new(build(
         f,
-        "eq. (5.87); M0/N0 assumed (not printed); ΔA direction [0 1; 1 0]",
+        "eq. (5.87); M0 = [0 1; 1 0], N0 = 0.01 I2 assumed (not printed; Example 1 pattern); ΔA direction [0 1; 1 0]",
     ))
 }
 

@@ -1,0 +1,426 @@
+//! The sliding-mode ASUIO loop of chapter 5 (simultaneous integration): an unknown-input
+//! observer `ξ̇ = Mξ + Gu + Ly`, `ẑ = ξ + Hy` (reduced order, ẑ = [f̂_a; f̂_s], Sect. 5.3.1,
+//! or full order, ẑ = [x̂; f̂_a; f̂_s], Sect. 5.4.1), a state estimate `x̂ = X_z ẑ + X_y y`
+//! (the corrected measurement C†(y − F_s f̂_s) for the reduced order, rows of ẑ for the full
+//! order) and the adaptive sliding-mode law (5.27)/(5.61)
+//! `u = K x̂ + K_f f̂_a − ϱ s/(‖s‖ + θ₀)`, `s = S_z ẑ + S_y y`, `ϱ = η̂ + ε`, `dη̂/dt = σ‖s‖`.
+//! `s = N₁x̂` (5.25) and `s = N₂(y − F_s f̂_s)` (5.59) are both of that form.
+//!
+//! No IO, no clock. **Discretisation**: as [`super::nonlinear_loop`], the controller state
+//! (ξ, η̂) follows its ODE with y held over the period, one RK4 step per period with the
+//! law recomputed at every stage; the command of the period is the law at its start.
+//! θ₀ = 0 is the book's discontinuous unit vector; θ₀ > 0 its boundary-layer smoothing
+//! (see `SimultaneousOptions::smoothing_width`). Matrices are stored flat, row-major, and
+//! every buffer is allocated in `new`: a step does not allocate.
+#![allow(non_snake_case)]
+
+use crate::gains::{Gains, GainsError, Rows};
+use plants::design::DesignModel;
+use plants::plant::Controller;
+use plants::spec::PlantSpec;
+use plants::time::SimTime;
+use serde::{Deserialize, Serialize};
+
+/// The loop's gains, as a gains artifact carries them (`[smc]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SmcLoopGains {
+    /// Observer family (`reduced-order-asuio`, `full-order-asuio`).
+    pub kind: String,
+    /// nz × nz.
+    pub M: Rows,
+    /// nz × m.
+    pub G: Rows,
+    /// nz × p.
+    pub L: Rows,
+    /// nz × p.
+    pub H: Rows,
+    /// n × nz: x̂ = X_z ẑ + X_y y.
+    pub Xz: Rows,
+    /// n × p.
+    pub Xy: Rows,
+    /// Rows of ẑ estimating the actuator faults (one per design fault).
+    pub fault_rows: Vec<usize>,
+    /// Rows of ẑ estimating the sensor faults (one per design sensor fault).
+    pub sensor_fault_rows: Vec<usize>,
+    /// m × n state feedback (u = K x̂ + …; the book's −K_s / −K_o).
+    pub K: Rows,
+    /// m × q fault compensation (the book's −E = −B†F_a; zero for the nominal law).
+    pub Kf: Rows,
+    /// m × nz: s = S_z ẑ + S_y y.
+    pub Sz: Rows,
+    /// m × p.
+    pub Sy: Rows,
+    /// ε of ϱ = η̂ + ε.
+    pub epsilon: f64,
+    /// Adaptation rate σ.
+    pub sigma: f64,
+    /// Smoothing width θ₀ of s/(‖s‖ + θ₀) (0: discontinuous).
+    pub theta0: f64,
+}
+
+/// A row-major dense matrix with a fused y += A x.
+#[derive(Clone, Debug)]
+struct Flat {
+    rows: usize,
+    cols: usize,
+    a: Vec<f64>,
+}
+
+impl Flat {
+    fn from_rows(r: &Rows, key: &str, rows: usize, cols: usize) -> Result<Flat, GainsError> {
+        let m = r.to_matrix(key, rows, cols)?;
+        let mut a = Vec::with_capacity(rows * cols);
+        for i in 0..rows {
+            for j in 0..cols {
+                a.push(m[(i, j)]);
+            }
+        }
+        Ok(Flat { rows, cols, a })
+    }
+
+    /// out = A x (overwrite) or out += A x.
+    #[inline(always)]
+    fn apply(&self, x: &[f64], out: &mut [f64], accumulate: bool) {
+        for (i, o) in out.iter_mut().enumerate().take(self.rows) {
+            let row = &self.a[i * self.cols..(i + 1) * self.cols];
+            let mut s = 0.0;
+            for (v, w) in row.iter().zip(x) {
+                s += v * w;
+            }
+            if accumulate {
+                *o += s
+            } else {
+                *o = s
+            }
+        }
+    }
+}
+
+/// The chapter 5 loop.
+#[derive(Clone, Debug)]
+pub struct SmcFtcLoop {
+    name: String,
+    M: Flat,
+    G: Flat,
+    // Composed once: u_l = U_z ẑ + U_y y, s = S_z ẑ + S_y y.
+    Uz: Flat,
+    Uy: Flat,
+    Sz: Flat,
+    Sy: Flat,
+    L: Flat,
+    H: Flat,
+    Xz: Flat,
+    Xy: Flat,
+    epsilon: f64,
+    sigma: f64,
+    theta0: f64,
+    fault_rows: Vec<usize>,
+    sensor_fault_rows: Vec<usize>,
+    output_map: Vec<usize>,
+    input_map: Vec<usize>,
+    input_offset: Vec<f64>,
+    limits: super::InputLimits,
+    u_lo: Vec<f64>,
+    u_hi: Vec<f64>,
+    dt_s: f64,
+    // State.
+    xi: Vec<f64>,
+    eta: f64,
+    // Work.
+    y: Vec<f64>,
+    Hy: Vec<f64>,
+    Ly: Vec<f64>,
+    Uyy: Vec<f64>,
+    Syy: Vec<f64>,
+    kxi: [Vec<f64>; 4],
+    keta: [f64; 4],
+    xi_tmp: Vec<f64>,
+    zhat: Vec<f64>,
+    s: Vec<f64>,
+    u: Vec<f64>,
+    u_out: Vec<f64>,
+    s_norm: f64,
+    // Reported (period start).
+    zhat0: Vec<f64>,
+    xhat0: Vec<f64>,
+    signal_names: Vec<String>,
+}
+
+fn mul(a: &nalgebra::DMatrix<f64>, b: &nalgebra::DMatrix<f64>) -> Rows {
+    Rows::from_matrix(&(a * b))
+}
+
+impl SmcFtcLoop {
+    /// Build from a gains artifact with an `[smc]` section for a plant with design model
+    /// `dm`, at period `dt_s`.
+    pub fn new(
+        gains: &Gains,
+        smc: &SmcLoopGains,
+        dm: &DesignModel,
+        spec: &PlantSpec,
+        dt_s: f64,
+    ) -> Result<Self, GainsError> {
+        let here = dm.fingerprint();
+        if gains.provenance.plant_fingerprint != here {
+            return Err(GainsError::WrongPlant {
+                gains_plant: gains.provenance.plant.clone(),
+                gains: gains.provenance.plant_fingerprint.clone(),
+                plant: spec.name.clone(),
+                here,
+            });
+        }
+        if !(dt_s.is_finite() && dt_s > 0.0) {
+            return Err(GainsError::Parse {
+                path: "dt_s".into(),
+                message: format!("the loop period must be positive, got {dt_s}"),
+            });
+        }
+        let nz = smc.M.0.len();
+        let (n, m, p, q) = (dm.n(), dm.m(), dm.p(), dm.q());
+        let q1 = smc.sensor_fault_rows.len();
+        for (key, rows) in [
+            ("smc.fault_rows", &smc.fault_rows),
+            ("smc.sensor_fault_rows", &smc.sensor_fault_rows),
+        ] {
+            if let Some(&r) = rows.iter().find(|&&r| r >= nz) {
+                return Err(GainsError::Row {
+                    key: key.into(),
+                    row: r,
+                    order: nz,
+                });
+            }
+        }
+        if smc.fault_rows.len() != q {
+            return Err(GainsError::Shape {
+                key: "smc.fault_rows".into(),
+                found: smc.fault_rows.len().to_string(),
+                want: format!("{q} (one per design fault)"),
+            });
+        }
+        for (k, v) in [
+            ("smc.epsilon", smc.epsilon),
+            ("smc.sigma", smc.sigma),
+            ("smc.theta0", smc.theta0),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(GainsError::NonFinite { key: k.into() });
+            }
+        }
+        let K = smc.K.to_matrix("smc.K", m, n)?;
+        let Kf = smc.Kf.to_matrix("smc.Kf", m, q)?;
+        let Xz = smc.Xz.to_matrix("smc.Xz", n, nz)?;
+        let Xy = smc.Xy.to_matrix("smc.Xy", n, p)?;
+        let mut Sf = nalgebra::DMatrix::zeros(q, nz);
+        for (i, &r) in smc.fault_rows.iter().enumerate() {
+            Sf[(i, r)] = 1.0;
+        }
+        let Uz = Rows::from_matrix(&(&K * &Xz + &Kf * &Sf));
+        let Uy = mul(&K, &Xy);
+        let mut signal_names: Vec<String> = dm
+            .state_map
+            .iter()
+            .map(|&i| format!("estimate:x:{}", spec.states[i].name))
+            .collect();
+        signal_names.extend(
+            dm.fault_names
+                .iter()
+                .map(|f| format!("estimate:fault:{}", super::ftc_loop::fault_column(spec, f))),
+        );
+        if q1 != dm.sensor_fault_names.len() {
+            return Err(GainsError::Shape {
+                key: "smc.sensor_fault_rows".into(),
+                found: q1.to_string(),
+                want: format!(
+                    "{} (one per design sensor fault)",
+                    dm.sensor_fault_names.len()
+                ),
+            });
+        }
+        signal_names.extend(
+            dm.sensor_fault_names
+                .iter()
+                .map(|f| format!("estimate:fault:{}", super::ftc_loop::fault_column(spec, f))),
+        );
+        signal_names.extend(["switching_gain".to_string(), "sliding_norm".to_string()]);
+        let z = vec![0.0; nz];
+        Ok(SmcFtcLoop {
+            name: gains.provenance.strategy.clone(),
+            M: Flat::from_rows(&smc.M, "smc.M", nz, nz)?,
+            G: Flat::from_rows(&smc.G, "smc.G", nz, m)?,
+            Uz: Flat::from_rows(&Uz, "smc.K·Xz + Kf", m, nz)?,
+            Uy: Flat::from_rows(&Uy, "smc.K·Xy", m, p)?,
+            Sz: Flat::from_rows(&smc.Sz, "smc.Sz", m, nz)?,
+            Sy: Flat::from_rows(&smc.Sy, "smc.Sy", m, p)?,
+            L: Flat::from_rows(&smc.L, "smc.L", nz, p)?,
+            H: Flat::from_rows(&smc.H, "smc.H", nz, p)?,
+            Xz: Flat::from_rows(&smc.Xz, "smc.Xz", n, nz)?,
+            Xy: Flat::from_rows(&smc.Xy, "smc.Xy", n, p)?,
+            epsilon: smc.epsilon,
+            sigma: smc.sigma,
+            theta0: smc.theta0,
+            fault_rows: smc.fault_rows.clone(),
+            sensor_fault_rows: smc.sensor_fault_rows.clone(),
+            output_map: dm.output_map.clone(),
+            input_map: dm.input_map.clone(),
+            input_offset: dm.input_offset.clone(),
+            limits: super::InputLimits::new(spec),
+            u_lo: dm
+                .input_map
+                .iter()
+                .zip(&dm.input_offset)
+                .map(|(&i, o)| spec.inputs[i].min.unwrap_or(f64::NEG_INFINITY) - o)
+                .collect(),
+            u_hi: dm
+                .input_map
+                .iter()
+                .zip(&dm.input_offset)
+                .map(|(&i, o)| spec.inputs[i].max.unwrap_or(f64::INFINITY) - o)
+                .collect(),
+            dt_s,
+            xi: z.clone(),
+            eta: 0.0,
+            y: vec![0.0; p],
+            Hy: z.clone(),
+            Ly: z.clone(),
+            Uyy: vec![0.0; m],
+            Syy: vec![0.0; m],
+            kxi: [z.clone(), z.clone(), z.clone(), z.clone()],
+            keta: [0.0; 4],
+            xi_tmp: z.clone(),
+            zhat: z.clone(),
+            s: vec![0.0; m],
+            u: vec![0.0; m],
+            u_out: vec![0.0; m],
+            s_norm: 0.0,
+            zhat0: z,
+            xhat0: vec![0.0; n],
+            signal_names,
+        })
+    }
+
+    /// The law and the derivatives at (ξ = `xi_tmp` if `tmp` else `xi`, η̂ = `eta`) with y
+    /// held: writes u and `kxi[k]`, returns dη̂/dt.
+    #[inline(always)]
+    fn rhs(&mut self, tmp: bool, eta: f64, k: usize) -> f64 {
+        let xi = if tmp { &self.xi_tmp } else { &self.xi };
+        for ((z, x), h) in self.zhat.iter_mut().zip(xi).zip(&self.Hy) {
+            *z = x + h;
+        }
+        self.Uz.apply(&self.zhat, &mut self.u, false);
+        self.Sz.apply(&self.zhat, &mut self.s, false);
+        let mut sn2 = 0.0;
+        for ((s, sy), (u, uy)) in self
+            .s
+            .iter_mut()
+            .zip(&self.Syy)
+            .zip(self.u.iter_mut().zip(&self.Uyy))
+        {
+            *s += sy;
+            *u += uy;
+            sn2 += *s * *s;
+        }
+        let sn = sn2.sqrt();
+        let denom = sn + self.theta0;
+        if denom > 0.0 {
+            let g = (eta + self.epsilon) / denom;
+            for (u, s) in self.u.iter_mut().zip(&self.s) {
+                *u -= g * s;
+            }
+        }
+        self.s_norm = sn;
+        for ((u, lo), hi) in self.u.iter_mut().zip(&self.u_lo).zip(&self.u_hi) {
+            *u = u.clamp(*lo, *hi);
+        }
+        let xi = if tmp { &self.xi_tmp } else { &self.xi };
+        let dz = &mut self.kxi[k];
+        self.M.apply(xi, dz, false);
+        self.G.apply(&self.u, dz, true);
+        for (d, l) in dz.iter_mut().zip(&self.Ly) {
+            *d += l;
+        }
+        self.sigma * sn
+    }
+
+    /// Current estimate ẑ (period start).
+    pub fn estimate(&self) -> &[f64] {
+        &self.zhat0
+    }
+
+    /// Current state estimate x̂ (period start).
+    pub fn state_estimate(&self) -> &[f64] {
+        &self.xhat0
+    }
+
+    /// Current adaptive switching gain η̂.
+    pub fn switching_gain(&self) -> f64 {
+        self.eta
+    }
+}
+
+impl Controller for SmcFtcLoop {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn step(&mut self, _now: SimTime, y_plant: &[f64], u_plant: &mut [f64]) {
+        for (k, &i) in self.output_map.iter().enumerate() {
+            self.y[k] = y_plant[i];
+        }
+        self.H.apply(&self.y, &mut self.Hy, false);
+        self.L.apply(&self.y, &mut self.Ly, false);
+        self.Uy.apply(&self.y, &mut self.Uyy, false);
+        self.Sy.apply(&self.y, &mut self.Syy, false);
+        self.keta[0] = self.rhs(false, self.eta, 0);
+        self.u_out.copy_from_slice(&self.u);
+        self.zhat0.copy_from_slice(&self.zhat);
+        self.Xz.apply(&self.zhat0, &mut self.xhat0, false);
+        self.Xy.apply(&self.y, &mut self.xhat0, true);
+        let h = self.dt_s;
+        let e0 = self.eta;
+        for (stage, c) in [(1usize, 0.5), (2, 0.5), (3, 1.0)] {
+            for ((t, x), k) in self
+                .xi_tmp
+                .iter_mut()
+                .zip(&self.xi)
+                .zip(&self.kxi[stage - 1])
+            {
+                *t = x + c * h * k;
+            }
+            let eta_s = e0 + c * h * self.keta[stage - 1];
+            self.keta[stage] = self.rhs(true, eta_s, stage);
+        }
+        let h6 = h / 6.0;
+        let [k1, k2, k3, k4] = &self.kxi;
+        for i in 0..self.xi.len() {
+            self.xi[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        }
+        self.eta += h6 * (self.keta[0] + 2.0 * (self.keta[1] + self.keta[2]) + self.keta[3]);
+        u_plant.fill(0.0);
+        for ((&i, ud), u0) in self
+            .input_map
+            .iter()
+            .zip(self.u_out.iter())
+            .zip(&self.input_offset)
+        {
+            u_plant[i] = u0 + ud;
+        }
+        self.limits.apply(u_plant);
+    }
+
+    fn signal_names(&self) -> Vec<String> {
+        self.signal_names.clone()
+    }
+
+    fn signals(&self, out: &mut [f64]) {
+        let n = self.xhat0.len();
+        out[..n].copy_from_slice(&self.xhat0);
+        let mut k = n;
+        for &r in self.fault_rows.iter().chain(&self.sensor_fault_rows) {
+            out[k] = self.zhat0[r];
+            k += 1;
+        }
+        out[k] = self.eta;
+        out[k + 1] = self.s_norm;
+    }
+}
