@@ -318,6 +318,10 @@ pub struct Gains {
     /// sections are empty.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pitch: Option<PitchFtcGains>,
+    /// The chapter 5 sliding-mode ASUIO loop (strategies `simultaneous-state`,
+    /// `simultaneous-output`); its observer and controller sections mirror it for reading.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub smc: Option<crate::runtime::smc_loop::SmcLoopGains>,
 }
 
 /// Errors loading or checking gains.

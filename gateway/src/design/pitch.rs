@@ -323,6 +323,7 @@ pub(super) fn design(ctx: &mut Ctx<'_>, t0: std::time::Instant) -> Result<Design
         },
         loop_settings: Default::default(),
         pitch: Some(g),
+        smc: None,
     };
     let report = DesignReport {
         strategy: ctx.strategy.name().into(),
