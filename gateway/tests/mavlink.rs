@@ -88,9 +88,13 @@ impl Proc {
     }
 
     fn term(&mut self) -> std::process::ExitStatus {
-        // SAFETY: kill(2) on our own child with SIGTERM.
+        self.signal(libc::SIGTERM)
+    }
+
+    fn signal(&mut self, sig: libc::c_int) -> std::process::ExitStatus {
+        // SAFETY: kill(2) on our own child with a valid signal number.
         unsafe {
-            libc::kill(self.0.id() as libc::pid_t, libc::SIGTERM);
+            libc::kill(self.0.id() as libc::pid_t, sig);
         }
         self.wait(Duration::from_secs(20))
     }
@@ -893,5 +897,69 @@ fn wind_turbine_pitch_ftc_runs_through_the_gateway_in_lockstep() {
             reference.column(col),
             "{col} differs from the in-process run"
         );
+    }
+}
+
+#[test]
+fn sigint_mid_run_leaves_complete_recordings() {
+    // Real time, so the run is still going when the signals arrive: SIGINT to the gateway
+    // mid-stream, then to the emulator. Every file must be whole and agree with the
+    // summaries: nothing buffered is lost, no frame is cut.
+    let dir = common::scratch("mav-sigint");
+    let sc = scenario_path("helicopter-case2.toml");
+    let (mut emu, addr) = emulator(&dir, &sc, &["--clock", "realtime"]);
+    let mut gw = gateway(
+        &dir,
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--clock",
+            "realtime",
+            "--plant-link",
+            &format!("udpout:{addr}"),
+        ],
+    );
+    std::thread::sleep(Duration::from_millis(1500));
+    assert!(gw.signal(libc::SIGINT).success(), "{}", gw.stderr());
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(emu.signal(libc::SIGINT).success(), "{}", emu.stderr());
+    let g = json(&dir.join("gateway.json"));
+    let e = json(&dir.join("emulator.json"));
+    assert_eq!(g["exit"], "signal");
+    assert_eq!(e["interrupted"], true);
+    let steps = g["steps"].as_u64().unwrap();
+    assert!(steps > 300, "the loop ran before the signal: {g}");
+    assert_eq!(csv(&dir.join("loop.csv")).rows() as u64, steps, "loop CSV");
+    let e_steps = e["steps"].as_u64().unwrap();
+    assert!(e_steps > steps && e_steps < 20000, "{e}");
+    assert_eq!(
+        csv(&dir.join("truth.csv")).rows() as u64,
+        e_steps,
+        "truth CSV"
+    );
+    for (tlog, sent_key, summary) in [
+        ("gateway.tlog", "frames_sent", &g),
+        ("emulator.tlog", "frames_sent", &e),
+    ] {
+        let out = dir.join(format!("{tlog}.json"));
+        assert_ok(
+            &peer(&[
+                "parse",
+                dir.join(tlog).to_str().unwrap(),
+                out.to_str().unwrap(),
+            ]),
+            "parse",
+        );
+        let p = json(&out);
+        assert_eq!(p["bad"], 0, "{tlog}: {p}");
+        // Every frame sent and every frame accepted is in the recording.
+        let recorded = p["messages"].as_u64().unwrap();
+        let sent = summary[sent_key].as_u64().unwrap();
+        let received = if tlog == "gateway.tlog" {
+            summary["rx_plant"]["frames"].as_u64().unwrap()
+        } else {
+            summary["rx"]["frames"].as_u64().unwrap()
+        };
+        assert_eq!(recorded, sent + received, "{tlog}: {p} vs {summary}");
     }
 }
