@@ -64,16 +64,20 @@ fn demo_json_reports_a_converged_lockstep_run_and_its_recordings() {
     assert!(sat
         .values()
         .all(|v| (0.0..=1.0).contains(&v.as_f64().unwrap())));
-    // The recordings exist and are complete: the gateway's tlog holds a command per step.
+    // The recordings exist and are complete: the gateway's tlog holds the command of every
+    // step (time_usec 0, 1000, …; answers to resends and failsafe commands after the
+    // emulator finished may repeat one).
     let tlog = std::fs::read(r["tlog"].as_str().unwrap()).unwrap();
     let recs = bus::tlog::read_tlog(&tlog).unwrap();
-    let commands = recs
+    let times: std::collections::BTreeSet<u64> = recs
         .iter()
-        .filter(|(_, f)| f.len() > 9 && u32::from_le_bytes([f[7], f[8], f[9], 0]) == 93)
-        .count();
+        .filter(|(_, f)| f.len() > 18 && u32::from_le_bytes([f[7], f[8], f[9], 0]) == 93)
+        .map(|(_, f)| u64::from_le_bytes(f[10..18].try_into().unwrap()))
+        .collect();
+    let want: std::collections::BTreeSet<u64> = (0..20000).map(|k| k * 1000).collect();
     assert_eq!(
-        commands, 20000,
-        "HIL_ACTUATOR_CONTROLS frames in the gateway's tlog"
+        times, want,
+        "HIL_ACTUATOR_CONTROLS time_usec in the gateway's tlog"
     );
     for k in ["truth_csv", "loop_csv", "emulator_tlog", "plot"] {
         let p = r[k].as_str().unwrap();
