@@ -147,6 +147,11 @@ fn csv(p: &Path) -> Recording {
 }
 
 fn emulator(dir: &Path, scenario: &Path, extra: &[&str]) -> (Proc, String) {
+    emulator_on(dir, scenario, "udpin:127.0.0.1:0", extra)
+}
+
+/// The emulator listening on `link` (port 0: its ready file says which port it got).
+fn emulator_on(dir: &Path, scenario: &Path, link: &str, extra: &[&str]) -> (Proc, String) {
     let ready = dir.join("emulator.ready");
     let _ = std::fs::remove_file(&ready);
     let mut p = spawn(
@@ -154,7 +159,7 @@ fn emulator(dir: &Path, scenario: &Path, extra: &[&str]) -> (Proc, String) {
         Command::new(emulator_bin())
             .arg("--scenario")
             .arg(scenario)
-            .args(["--link", "udpin:127.0.0.1:0"])
+            .args(["--link", link])
             .arg("--ready-file")
             .arg(&ready)
             .arg("--truth")
@@ -563,6 +568,18 @@ fn injection_is_denied_unless_enabled_and_unsupported_when_unmappable() {
             e["deadline"]["ticks"].as_u64().unwrap() > 10,
             "deadline statistics kept: {e}"
         );
+        // The peer's bad input was counted and dropped, and the run went on.
+        let rx = &e["rx"];
+        for k in ["truncated", "bad_crc", "unknown_id"] {
+            assert!(rx[k].as_u64().unwrap() >= 5, "{k} not counted: {rx}");
+        }
+        assert!(rx["junk_bytes"].as_u64().unwrap() > 1000, "{rx}");
+        assert_eq!(
+            e["emulator"]["invalid_commands"], 10,
+            "NaN/inf controls: {e}"
+        );
+        assert!(e["frames_dropped"].as_u64().unwrap() >= 25, "{e}");
+        assert!(e["steps"].as_u64().unwrap() > 100, "{e}");
     }
 }
 
@@ -961,5 +978,55 @@ fn sigint_mid_run_leaves_complete_recordings() {
             summary["rx"]["frames"].as_u64().unwrap()
         };
         assert_eq!(recorded, sent + received, "{tlog}: {p} vs {summary}");
+    }
+}
+
+#[test]
+fn lockstep_over_tcp_gives_the_same_trajectory_as_over_udp() {
+    // tcpin/tcpout: stream framing (frames split across reads are joined), the same bytes
+    // and the same lockstep as UDP, so the same trajectory bit for bit.
+    let sc = scenario_path("helicopter-case1.toml");
+    let mut truths = Vec::new();
+    for (tag, listen, dial) in [
+        ("tcp", "tcpin:127.0.0.1:0", "tcpout"),
+        ("udp", "udpin:127.0.0.1:0", "udpout"),
+    ] {
+        let dir = common::scratch(&format!("mav-transport-{tag}"));
+        let (mut emu, addr) = emulator_on(&dir, &sc, listen, &["--max-steps", "3000"]);
+        let mut gw = gateway(
+            &dir,
+            &[
+                "--scenario",
+                sc.to_str().unwrap(),
+                "--plant-link",
+                &format!("{dial}:{addr}"),
+            ],
+        );
+        assert!(
+            emu.wait(Duration::from_secs(120)).success(),
+            "{tag}: {}",
+            emu.stderr()
+        );
+        assert!(gw.term().success(), "{tag}: {}", gw.stderr());
+        let e = json(&dir.join("emulator.json"));
+        let g = json(&dir.join("gateway.json"));
+        assert_eq!(e["steps"], 3000, "{tag}: {e}");
+        assert_eq!(g["steps"], 3000, "{tag}: {g}");
+        assert_eq!(e["frames_dropped"], 0, "{tag}: {e}");
+        assert_eq!(g["frames_dropped"], 0, "{tag}: {g}");
+        assert!(e["link"].as_str().unwrap().starts_with(&listen[..5]), "{e}");
+        truths.push(csv(&dir.join("truth.csv")));
+    }
+    for col in [
+        "x:elevation_rad",
+        "x:pitch_rad",
+        "u:front_motor_v",
+        "u:back_motor_v",
+    ] {
+        assert_eq!(
+            truths[0].column(col),
+            truths[1].column(col),
+            "{col}: TCP vs UDP"
+        );
     }
 }

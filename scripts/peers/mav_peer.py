@@ -182,6 +182,20 @@ def plant(port, out):
 def inject(port, out):
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=9, source_component=1)
     conn.mav.heartbeat_send(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE)
+    # Bad input first (the emulator must count and drop it and keep running): truncated,
+    # bad CRC, unknown message id, a junk flood, NaN and infinite actuator controls.
+    good = conn.mav.heartbeat_encode(mav.MAV_TYPE_GCS, mav.MAV_AUTOPILOT_INVALID, 0, 0, mav.MAV_STATE_ACTIVE).pack(conn.mav)
+    bad = bytearray(good)
+    bad[-1] ^= 0xFF
+    unk = bytearray(good)
+    unk[7:10] = b"\xab\xcd\x00"
+    for _ in range(5):
+        conn.write(good[:len(good) - 4])
+        conn.write(bytes(bad))
+        conn.write(bytes(unk))
+        conn.write(os.urandom(400))
+        conn.mav.hil_actuator_controls_send(0, [float("nan")] * 16, 0, 0)
+        conn.mav.hil_actuator_controls_send(0, [float("inf")] + [0.0] * 15, 0, 0)
     results = []
     for unit, ftype, inst in [(mav.FAILURE_UNIT_SYSTEM_MOTOR, mav.FAILURE_TYPE_STUCK, 1),
                               (mav.FAILURE_UNIT_SENSOR_GPS, mav.FAILURE_TYPE_OFF, 0)]:
