@@ -93,6 +93,58 @@ fn simulate_writes_csv_plot_and_json_summary() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+/// Both nonlinear plants through `simulate --strategy`: the JSON summary carries the
+/// estimation and tracking scores, the plot pairs the estimates with the truth.
+#[test]
+fn simulate_scores_the_pitch_ftc_and_the_helicopter_designs() {
+    let dir = scratch("scores");
+    let sim = |scenario: &str, strategy: &str, csv: &str| {
+        let out = bin()
+            .args(["simulate", "--json", "--strategy", strategy, "--scenario"])
+            .arg(repo().join("config/scenarios").join(scenario))
+            .arg("--out")
+            .arg(dir.join(csv))
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice::<serde_json::Value>(&out.stdout).unwrap()
+    };
+    let base = bin()
+        .args(["simulate", "--json", "--no-plot", "--scenario"])
+        .arg(repo().join("config/scenarios/wind-turbine-low-pressure.toml"))
+        .arg("--out")
+        .arg(dir.join("lp-base.csv"))
+        .output()
+        .unwrap();
+    let base: serde_json::Value = serde_json::from_slice(&base.stdout).unwrap();
+    let ftc = sim("wind-turbine-low-pressure.toml", "pitch-ftc", "lp.csv");
+    assert_eq!(ftc["controller"], "pitch-ftc");
+    assert_eq!(ftc["fault_window_s"], 200.0);
+    let w = |v: &serde_json::Value, k: &str| v["fault_window_tracking_rmse"][k].as_f64().unwrap();
+    assert!(w(&base, "pitch1_pitch_rad") > 5.0 * w(&ftc, "pitch1_pitch_rad"));
+    assert!(ftc["tracking_rmse"]["omega_g_rad_s"].is_number());
+    assert!(ftc["tracking_rmse"]["power_w"].is_number());
+    assert!(ftc["param_rmse"]["pitch1_omega_n"].as_f64().unwrap() < 3.0);
+    let svg = std::fs::read_to_string(dir.join("lp.svg")).unwrap();
+    assert!(svg.contains("estimate pitch1_omega_n") && svg.contains("healthy response"));
+
+    let heli = sim("helicopter-case2.toml", "simultaneous", "h2.csv");
+    assert!(heli["fe_rmse"]["input:front_motor_v"].as_f64().unwrap() < 0.5);
+    assert_eq!(heli["stop_hit"], false);
+    assert!(heli["tracking_rmse"]["elevation_rad"].as_f64().unwrap() < 5f64.to_radians());
+    assert!(
+        heli["saturation_fraction"]["front_motor_v"]
+            .as_f64()
+            .unwrap()
+            < 0.05
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 #[test]
 fn simulate_default_runs_the_embedded_benchmark_scenario() {
     let dir = scratch("default");
