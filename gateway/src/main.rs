@@ -38,7 +38,9 @@ enum Command {
         /// Built-in plant name (see `plants`) or a plant file.
         #[arg(long)]
         plant: String,
-        /// Strategy: nominal, separated, sequential, iterative.
+        /// Strategy: nominal, separated, sequential, iterative, simultaneous (ch. 9, helicopter),
+        /// pitch-ftc (ch. 8, wind turbine), and the chapter 5–7 strategies (an unknown name
+        /// lists every one).
         #[arg(long)]
         strategy: String,
         /// Design options (TOML).
