@@ -1,11 +1,13 @@
 #!/usr/bin/env python3
 """Independent MAVLink 2 peers for the gateway's cross-process tests (pymavlink, common dialect).
 
-  mav_peer.py fc PORT OUT.json [--inject-at S --inject-value V]
+  mav_peer.py fc PORT OUT.json [--inject-at S --inject-value V] [--mirror PLANT_PORT CTRL_PORT]
       A "real flight controller" for augment mode: connects to the gateway's controller
       link (udpout:127.0.0.1:PORT), answers every HIL_STATE_QUATERNION with its own PD law
       as HIL_ACTUATOR_CONTROLS (time_usec echoed, LOCKSTEP flag), optionally injects
       MAV_CMD_INJECT_FAILURE (motor 1, WRONG, param5 = V) at sim time S and records the ACK.
+      With --mirror it flies the emulator directly and copies the plant's frames and its own
+      commands to a monitoring gateway's plant and controller links (a tee).
   mav_peer.py plant PORT OUT.json
       A fake plant in real time (200 Hz) dialling the gateway's plant link (udpin:PORT): HEARTBEAT with
       HIL_ENABLED, measurements, then bad input (truncated, bad CRC, unknown id, wrong
@@ -47,8 +49,14 @@ def body_to_euler_rates(roll, pitch, p, q, r):
     return (p + a * math.tan(pitch), q * math.cos(roll) - r * math.sin(roll), a / math.cos(pitch))
 
 
-def fc(port, out, inject_at=None, inject_value=0.0):
+def fc(port, out, inject_at=None, inject_value=0.0, mirror=None):
+    """`mirror` = (plant_port, controller_port): copy every frame from the plant to the first
+    and every command we send to the second (a tee, for a gateway in monitor mode)."""
     conn = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=2, source_component=1)
+    tee = None
+    if mirror is not None:
+        tee = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        tee.bind(("127.0.0.1", 0))
     conn.mav.heartbeat_send(mav.MAV_TYPE_HELICOPTER, mav.MAV_AUTOPILOT_GENERIC, mav.MAV_MODE_FLAG_HIL_ENABLED, 0, mav.MAV_STATE_ACTIVE)
     steps, acks, texts = 0, [], []
     injected = False
@@ -61,6 +69,8 @@ def fc(port, out, inject_at=None, inject_value=0.0):
             conn.mav.heartbeat_send(mav.MAV_TYPE_HELICOPTER, mav.MAV_AUTOPILOT_GENERIC, mav.MAV_MODE_FLAG_HIL_ENABLED, 0, mav.MAV_STATE_ACTIVE)
             continue
         t = m.get_type()
+        if tee is not None and t != "BAD_DATA":
+            tee.sendto(m.get_msgbuf(), ("127.0.0.1", mirror[0]))
         if t == "COMMAND_ACK":
             acks.append({"command": m.command, "result": m.result})
         elif t == "STATUSTEXT":
@@ -75,7 +85,11 @@ def fc(port, out, inject_at=None, inject_value=0.0):
             vd = -10.0 * pit - 3.3 * dpit
             vf, vb = (vs + vd) / 2, (vs - vd) / 2
             ctl = [max(-1.0, min(1.0, vf / 12.0)), max(-1.0, min(1.0, vb / 12.0))] + [0.0] * 14
-            conn.mav.hil_actuator_controls_send(m.time_usec, ctl, mav.MAV_MODE_FLAG_HIL_ENABLED, mav.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP)
+            cmd = conn.mav.hil_actuator_controls_encode(m.time_usec, ctl, mav.MAV_MODE_FLAG_HIL_ENABLED, mav.HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP)
+            buf = cmd.pack(conn.mav)
+            conn.write(buf)
+            if tee is not None:
+                tee.sendto(buf, ("127.0.0.1", mirror[1]))
             steps += 1
             if inject_at is not None and not injected and m.time_usec >= inject_at * 1e6:
                 injected = True
@@ -234,7 +248,11 @@ if __name__ == "__main__":
     if cmd == "fc":
         at = float(sys.argv[sys.argv.index("--inject-at") + 1]) if "--inject-at" in sys.argv else None
         val = float(sys.argv[sys.argv.index("--inject-value") + 1]) if "--inject-value" in sys.argv else 0.0
-        fc(int(sys.argv[2]), sys.argv[3], at, val)
+        mirror = None
+        if "--mirror" in sys.argv:
+            i = sys.argv.index("--mirror")
+            mirror = (int(sys.argv[i + 1]), int(sys.argv[i + 2]))
+        fc(int(sys.argv[2]), sys.argv[3], at, val, mirror)
     elif cmd == "plant":
         plant(int(sys.argv[2]), sys.argv[3])
     elif cmd == "inject":

@@ -548,6 +548,7 @@ pub async fn run(args: &RunArgs, mut p: Prepared) -> Result<RunReport> {
                 t_in = Instant::now();
                 last_plant_data = Some(t_in);
                 let before = answered_count(&p);
+                drain_controller_first(&mut p, &mut fc, &clock, &mut tlog)?;
                 absorb_plant(
                     &mut p,
                     &mut plant,
@@ -572,20 +573,14 @@ pub async fn run(args: &RunArgs, mut p: Prepared) -> Result<RunReport> {
                 t_in = Instant::now();
                 last_plant_data = Some(t_in);
                 let before = answered_count(&p);
+                drain_controller_first(&mut p, &mut fc, &clock, &mut tlog)?;
                 absorb_plant(&mut p, &mut plant, n, &clock, &mut tlog, &mut work, &mut deadline, &mut first_arrival, &mut work_overruns)?;
                 awaiting_answer |= answered_count(&p) > before;
             }
             r = recv_opt(&mut fc) => {
                 let n = r.context("receiving on the controller link")?;
                 let side = fc.as_mut().expect("fc link exists when it received");
-                side.parser.push(&side.buf[..n]);
-                let ts = signing_timestamp_now();
-                while let Some((f, m)) = side.parser.next_message() {
-                    if let Some(t) = tlog.as_mut() {
-                        t.write_frame(unix_us_now(), side.parser.last_bytes())?;
-                    }
-                    p.core.handle_controller(clock.now_ns(), &f, side.parser.last_bytes(), &m, ts);
-                }
+                absorb_controller(&mut p, side, n, &clock, &mut tlog)?;
             }
             _ = tokio::time::sleep_until(wake.into()) => {
                 p.core.handle_timeout(clock.now_ns(), signing_timestamp_now());
@@ -636,6 +631,52 @@ pub async fn run(args: &RunArgs, mut p: Prepared) -> Result<RunReport> {
         steps_per_second: s.measurements as f64 / wall.max(1e-9),
         exit,
     })
+}
+
+/// Monitor: the controller's command for period k follows measurement k and precedes
+/// measurement k + 1, but it travels on its own socket; before a measurement is absorbed,
+/// whatever already waits on the controller link is read, so the observer sees the two
+/// links in their causal order even when the loop was descheduled and both are ready.
+fn drain_controller_first(
+    p: &mut Prepared,
+    fc: &mut Option<Side>,
+    clock: &MonotonicClock,
+    tlog: &mut Option<TlogWriter<BufWriter<std::fs::File>>>,
+) -> Result<()> {
+    if p.core.mode() != Mode::Monitor {
+        return Ok(());
+    }
+    let Some(side) = fc.as_mut() else {
+        return Ok(());
+    };
+    while let Some(n) = side
+        .link
+        .try_recv(&mut side.buf)
+        .context("receiving on the controller link")?
+    {
+        absorb_controller(p, side, n, clock, tlog)?;
+    }
+    Ok(())
+}
+
+fn absorb_controller(
+    p: &mut Prepared,
+    side: &mut Side,
+    n: usize,
+    clock: &MonotonicClock,
+    tlog: &mut Option<TlogWriter<BufWriter<std::fs::File>>>,
+) -> Result<()> {
+    side.parser.push(&side.buf[..n]);
+    let ts = signing_timestamp_now();
+    while let Some((f, m)) = side.parser.next_message() {
+        if let Some(t) = tlog.as_mut() {
+            t.write_frame(unix_us_now(), side.parser.last_bytes())
+                .context("writing the tlog")?;
+        }
+        p.core
+            .handle_controller(clock.now_ns(), &f, side.parser.last_bytes(), &m, ts);
+    }
+    Ok(())
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -12,7 +12,8 @@
 //!   u = u_baseline + K_f f̂ goes to the plant and drives the observer. Every other frame
 //!   is forwarded both ways untouched (a router that rewrites one message);
 //! - **monitor**: y → the estimate; the controller's command (seen on its link) drives the
-//!   observer; nothing is ever sent to actuators.
+//!   observer (in lockstep, a command that overtakes its measurement on the other link
+//!   waits for it); nothing is ever sent to actuators.
 //!
 //! Estimates go out as NAMED_VALUE_FLOAT (names from the signal map's `[publish]`, else
 //! `xhat<i>`/`fhat<i>`) every `publish.every` measurements, with `time_boot_ms` = sim time;
@@ -147,6 +148,10 @@ pub struct GatewayCore {
     pending: Option<u64>,
     answered: bool,
     last_meas: Vec<u8>,
+    /// Monitor: a controller command that overtook its measurement (the two links are
+    /// separate sockets, so their frames can arrive in either order), kept for it.
+    early_time_usec: Option<u64>,
+    early_u: Vec<f64>,
     cmd_msg: MavMessage,
     plant_data: LinkHealth,
     controller_data: LinkHealth,
@@ -251,6 +256,8 @@ impl GatewayCore {
             pending: None,
             answered: false,
             last_meas: Vec::with_capacity(MAX_FRAME),
+            early_time_usec: None,
+            early_u: vec![0.0; m],
             cmd_msg: bus::signal_map::MessageKind::HilActuatorControls.empty(),
             plant_data: LinkHealth::new(timeout),
             controller_data: LinkHealth::new(timeout),
@@ -762,7 +769,22 @@ impl GatewayCore {
                     self.last_meas.extend_from_slice(raw);
                     self.queue_raw(LinkId::Controller, raw);
                 }
+                if self.cfg.mode == Mode::Monitor && self.early_time_usec == Some(time_usec) {
+                    self.early_time_usec = None;
+                    self.take_baseline(now_ns, ts);
+                    self.last_applied.copy_from_slice(&self.early_u);
+                    self.u_base.copy_from_slice(&self.early_u);
+                    self.apply_and_complete(ts);
+                }
             }
+        }
+    }
+
+    fn take_baseline(&mut self, now_ns: u64, ts: u64) {
+        self.stats.baselines += 1;
+        self.controller_data.handle_data(now_ns);
+        if let Some(e) = self.controller_data.poll(now_ns) {
+            self.controller_event(e, ts);
         }
     }
 
@@ -811,15 +833,26 @@ impl GatewayCore {
                     None => false,
                 };
                 if !matches {
+                    // Monitor in lockstep: a command for a period whose measurement has not
+                    // come in yet waits for it (one slot; a newer one replaces it).
+                    let ahead =
+                        self.stats.measurements == 0 || meta.time_usec > self.last_time_usec;
+                    if self.cfg.mode == Mode::Monitor
+                        && self.cfg.clock == ClockMode::Lockstep
+                        && ahead
+                    {
+                        if self.early_time_usec.is_some() {
+                            self.stats.stale_baselines += 1;
+                        }
+                        self.early_time_usec = Some(meta.time_usec);
+                        self.early_u.copy_from_slice(&ub);
+                    } else {
+                        self.stats.stale_baselines += 1;
+                    }
                     self.u_base = ub;
-                    self.stats.stale_baselines += 1;
                     return;
                 }
-                self.stats.baselines += 1;
-                self.controller_data.handle_data(now_ns);
-                if let Some(e) = self.controller_data.poll(now_ns) {
-                    self.controller_event(e, ts);
-                }
+                self.take_baseline(now_ns, ts);
                 if self.cfg.mode == Mode::Monitor {
                     self.last_applied.copy_from_slice(&ub);
                     self.u_base = ub;
