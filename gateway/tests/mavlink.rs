@@ -1142,3 +1142,92 @@ fn monitor_mode_estimates_a_foreign_loop_and_never_commands() {
         "plateau estimate {m_est} V vs true {m_true} V"
     );
 }
+
+#[test]
+fn thresholds_announce_raise_and_clear_with_hysteresis() {
+    // Case 3: the back motor's fault is a sum of sines (±1.5 V), so its estimate crosses
+    // ±1 V again and again. A threshold (raise 1.0, clear 0.5, hold 20 periods) from a
+    // config file must announce alternating raise/clear STATUSTEXTs, each at a moment the
+    // estimate really was beyond the level.
+    let dir = common::scratch("mav-threshold");
+    let sc = scenario_path("helicopter-case3.toml");
+    let cfg = dir.join("gateway.toml");
+    std::fs::write(
+        &cfg,
+        "[[threshold]]\nestimate = \"fault:input:back_motor_v\"\nraise = 1.0\nclear = 0.5\nhold_periods = 20\n",
+    )
+    .unwrap();
+    let (mut emu, addr) = emulator(&dir, &sc, &[]);
+    let mut gw = gateway(
+        &dir,
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--config",
+            cfg.to_str().unwrap(),
+            "--plant-link",
+            &format!("udpout:{addr}"),
+        ],
+    );
+    assert!(
+        emu.wait(Duration::from_secs(120)).success(),
+        "{}",
+        emu.stderr()
+    );
+    assert!(gw.term().success(), "{}", gw.stderr());
+    let g = json(&dir.join("gateway.json"));
+    let texts: Vec<String> = g["announcements"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|a| a.as_str().unwrap().to_string())
+        .filter(|a| a.starts_with("FTC: fault back_motor_v"))
+        .collect();
+    let raises = texts.iter().filter(|t| !t.contains("cleared")).count();
+    let clears = texts.len() - raises;
+    assert!(raises >= 2 && clears >= 1, "{texts:?}");
+    for (i, t) in texts.iter().enumerate() {
+        assert_eq!(t.contains("cleared"), i % 2 == 1, "alternating: {texts:?}");
+    }
+    // Each announcement names the time; the estimate was beyond the level there.
+    let lp = csv(&dir.join("loop.csv"));
+    let (ts, est) = (
+        lp.column("t_s").unwrap(),
+        lp.column("ctrl:estimate:fault:input:back_motor_v").unwrap(),
+    );
+    for t in &texts {
+        let at: f64 = t.rsplit("t=").next().unwrap().parse().unwrap();
+        let beyond = |v: f64| {
+            if t.contains("cleared") {
+                v.abs() < 0.5
+            } else {
+                v.abs() > 1.0
+            }
+        };
+        // The value it reports (the estimate at the crossing)...
+        let said: f64 = t.split_whitespace().find_map(|w| w.parse().ok()).unwrap();
+        assert!(beyond(said), "{t}");
+        // ...is what the loop CSV holds around that time (the text rounds t to 10 ms).
+        assert!(
+            ts.iter()
+                .zip(&est)
+                .any(|(x, v)| (x - at).abs() <= 0.0051 && beyond(*v)),
+            "{t}: no such estimate in the loop CSV"
+        );
+    }
+    // They went out on the bus: the gateway's tlog holds the STATUSTEXTs.
+    let out = dir.join("parse.json");
+    assert_ok(
+        &peer(&[
+            "parse",
+            dir.join("gateway.tlog").to_str().unwrap(),
+            out.to_str().unwrap(),
+        ]),
+        "parse",
+    );
+    let p = json(&out);
+    assert!(
+        p["types"]["STATUSTEXT"].as_u64().unwrap() >= texts.len() as u64,
+        "{p}"
+    );
+}
