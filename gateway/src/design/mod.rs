@@ -6,6 +6,7 @@ pub mod augment;
 mod chapter9;
 pub mod checks;
 pub mod composite;
+pub mod decoupling;
 pub mod lmis;
 pub mod nonlinear;
 pub mod options;

@@ -76,6 +76,9 @@ pub struct DesignOptions {
     /// Chapter 5 simultaneous designs (`simultaneous-state`, `simultaneous-output`).
     #[serde(default)]
     pub simultaneous: super::simultaneous::SimultaneousOptions,
+    /// Chapter 6 robust decoupling (`robust-decoupling`, Algorithm 6.1).
+    #[serde(default)]
+    pub decoupling: super::decoupling::DecouplingOptions,
     /// Solver settings.
     #[serde(default)]
     pub solver: SolverOptions,

@@ -59,6 +59,8 @@ pub enum Strategy {
     SimultaneousState,
     /// Chapter 5, Theorem 5.3: full-order ASUIO + output-feedback adaptive sliding mode.
     SimultaneousOutput,
+    /// Chapter 6: robust decoupling, two phases iterated by Algorithm 6.1.
+    RobustDecoupling,
 }
 
 impl Strategy {
@@ -72,6 +74,7 @@ impl Strategy {
         "pitch-ftc",
         "simultaneous-state",
         "simultaneous-output",
+        "robust-decoupling",
     ];
 
     /// Parse a name.
@@ -85,6 +88,7 @@ impl Strategy {
             "pitch-ftc" => Strategy::PitchFtc,
             "simultaneous-state" => Strategy::SimultaneousState,
             "simultaneous-output" => Strategy::SimultaneousOutput,
+            "robust-decoupling" => Strategy::RobustDecoupling,
             _ => return None,
         })
     }
@@ -100,6 +104,7 @@ impl Strategy {
             Strategy::PitchFtc => "pitch-ftc",
             Strategy::SimultaneousState => "simultaneous-state",
             Strategy::SimultaneousOutput => "simultaneous-output",
+            Strategy::RobustDecoupling => "robust-decoupling",
         }
     }
 }
@@ -1137,6 +1142,14 @@ pub fn design_with(
         | Strategy::PitchFtc
         | Strategy::SimultaneousState
         | Strategy::SimultaneousOutput => unreachable!("dispatched above"),
+        Strategy::RobustDecoupling => {
+            let r = super::decoupling::design(&mut ctx, &Kf, &Cx)?;
+            gamma.extend(r.gamma.clone());
+            gamma_optimal.extend(r.gamma);
+            iterations = r.iterations;
+            notes.extend(r.notes);
+            (r.aug, r.lm, r.claims, r.Ce)
+        }
         Strategy::Iterative => {
             let aug = Augmented::new(dm, 2);
             let Ce = opts.ce(aug.ne())?;
@@ -1406,6 +1419,7 @@ pub fn design_with(
                 | Strategy::PitchFtc
                 | Strategy::SimultaneousState
                 | Strategy::SimultaneousOutput => "asuio",
+                Strategy::RobustDecoupling => "augmented-luenberger",
             }
             .into(),
             N: Rows::from_matrix(&lm.N),
