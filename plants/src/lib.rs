@@ -5,6 +5,8 @@
 pub mod design;
 #[cfg(feature = "emulator")]
 pub mod emulator;
+#[cfg(feature = "emulator")]
+pub mod emulator_can;
 pub mod error;
 pub mod fault;
 pub mod integrate;

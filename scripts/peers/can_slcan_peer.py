@@ -9,6 +9,15 @@ TCP `socket://HOST:PORT` or a pty path) and cantools with the same DBC.
          (or the timeout), decodes them with cantools;
       prints one JSON object: {"sent": {msg: {sig: value}}, "sent_raw": {msg: hexdata},
       "received": {msg: {sig: value}}, "received_raw": {msg: hexdata}}.
+  can_slcan_peer.py fake-emulator --channel socket://HOST:PORT --dbc config/can/helicopter.dbc
+      a stand-in for the plant emulator that checks the gateway's traffic: heartbeats on
+      0x702, answers every SYNC with the measurement frames, feeds bad input once (wrong
+      DLC, RTR, FD, unknown id, malformed SLCAN line), then goes silent (no heartbeat, no
+      answers) for --outage-s and comes back; prints JSON with the commands seen before,
+      during and after the outage.
+  can_slcan_peer.py decodelog --log FILE --dbc DBC
+      decodes every frame of a candump log that the DBC knows with cantools; prints JSON
+      {message: [[t, {signal: value}], ...]}.
   can_slcan_peer.py logcheck --log FILE
       reads a candump log with python-can's CanutilsLogReader and prints the frames as
       JSON [{"t":..,"id":..,"ext":..,"rtr":..,"fd":..,"data":hex}].
@@ -62,6 +71,70 @@ def exchange(args):
     print(json.dumps({"sent": sent, "sent_raw": sent_raw, "received": received, "received_raw": received_raw}))
 
 
+def fake_emulator(args):
+    import can
+    import cantools
+
+    db = cantools.database.load_file(args.dbc)
+    meas = [m for m in db.messages if m.senders == ["EMU"] and m.name != "MotorVoltages"]
+    cmd = db.get_message_by_name(args.command)
+    bus = can.Bus(interface="slcan", channel=args.channel, bitrate=1000000)
+    t0 = time.time()
+    last_hb = 0.0
+    phase = "before"
+    seen = {"before": [], "during": [], "after": []}
+    syncs = {"before": 0, "during": 0, "after": 0}
+    bad_sent = False
+    try:
+        while time.time() - t0 < args.duration_s:
+            t = time.time() - t0
+            phase = "before" if t < args.outage_at_s else ("during" if t < args.outage_at_s + args.outage_s else "after")
+            if phase != "during" and time.time() - last_hb > 0.1:
+                bus.send(can.Message(arbitration_id=0x702, data=[0x05], is_extended_id=False))
+                last_hb = time.time()
+            msg = bus.recv(timeout=0.01)
+            if msg is None:
+                continue
+            if msg.arbitration_id == 0x080:
+                syncs[phase] += 1
+                if phase == "during":
+                    continue
+                for m in meas:
+                    vals = {s.name: 0.01 * (i + 1) for i, s in enumerate(m.signals)}
+                    bus.send(can.Message(arbitration_id=m.frame_id, data=m.encode(vals), is_extended_id=False))
+                if not bad_sent and t > 0.3:
+                    bad_sent = True
+                    m0 = meas[0]
+                    bus.send(can.Message(arbitration_id=m0.frame_id, data=bytes(m0.length - 1), is_extended_id=False))
+                    bus.send(can.Message(arbitration_id=m0.frame_id, is_remote_frame=True, dlc=m0.length, is_extended_id=False))
+                    bus.send(can.Message(arbitration_id=m0.frame_id, data=bytes(m0.length), is_fd=True, is_extended_id=False))
+                    bus.send(can.Message(arbitration_id=0x555, data=b"\x01", is_extended_id=False))
+                    bus.serialPortOrig.write(b"t12\r")
+            elif msg.arbitration_id == cmd.frame_id:
+                seen[phase].append(cmd.decode(bytes(msg.data)))
+    finally:
+        bus.shutdown()
+    print(json.dumps({"commands": {k: len(v) for k, v in seen.items()}, "syncs": syncs,
+                      "during_values": seen["during"], "last_before": seen["before"][-1] if seen["before"] else None}))
+
+
+def decodelog(args):
+    import can
+    import cantools
+
+    db = cantools.database.load_file(args.dbc)
+    out = {}
+    for m in can.CanutilsLogReader(args.log):
+        try:
+            d = db.get_message_by_frame_id(m.arbitration_id)
+        except KeyError:
+            continue
+        if m.is_remote_frame or len(m.data) != d.length:
+            continue
+        out.setdefault(d.name, []).append([m.timestamp, d.decode(bytes(m.data), decode_choices=False)])
+    print(json.dumps(out))
+
+
 def logcheck(args):
     import can
 
@@ -81,10 +154,20 @@ def main():
     e.add_argument("--dbc", required=True)
     e.add_argument("--seed", type=int, default=7)
     e.add_argument("--timeout", type=float, default=10.0)
+    f = sub.add_parser("fake-emulator")
+    f.add_argument("--channel", required=True)
+    f.add_argument("--dbc", required=True)
+    f.add_argument("--command", default="MotorVoltages")
+    f.add_argument("--duration-s", type=float, default=4.0)
+    f.add_argument("--outage-at-s", type=float, default=1.5)
+    f.add_argument("--outage-s", type=float, default=1.0)
+    d = sub.add_parser("decodelog")
+    d.add_argument("--log", required=True)
+    d.add_argument("--dbc", required=True)
     l = sub.add_parser("logcheck")
     l.add_argument("--log", required=True)
     a = p.parse_args()
-    {"exchange": exchange, "logcheck": logcheck}[a.cmd](a)
+    {"exchange": exchange, "logcheck": logcheck, "fake-emulator": fake_emulator, "decodelog": decodelog}[a.cmd.replace("_", "-")](a)
 
 
 if __name__ == "__main__":

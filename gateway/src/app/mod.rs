@@ -4,6 +4,7 @@
 pub mod demo;
 pub mod design_cmd;
 pub mod plants_cmd;
+pub mod run_can;
 pub mod run_cmd;
 pub mod simulate;
 

@@ -730,6 +730,10 @@ fn absorb_plant(
 
 /// `run` on a fresh current-thread runtime.
 pub fn run_blocking(args: &RunArgs) -> Result<RunReport> {
+    // A CAN plant link (slcan:…, socketcan:…) runs the CAN loop (app::run_can).
+    if let Some(r) = super::run_can::dispatch(args) {
+        return r.map(super::run_can::CanRunReport::into_run_report);
+    }
     let prepared = prepare(args)?;
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -465,6 +465,10 @@ fn is_config(e: &anyhow::Error) -> bool {
 }
 
 fn main() {
+    // A CAN link (slcan:…, socketcan:…) runs the CAN emulator (plants::emulator_can).
+    if let Some(code) = plants::emulator_can::dispatch_from_env() {
+        std::process::exit(code);
+    }
     let args = Args::parse();
     let summary_path = args.summary.clone();
     let rt = match tokio::runtime::Builder::new_current_thread()

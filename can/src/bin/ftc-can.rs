@@ -1,0 +1,303 @@
+//! `ftc-can`: check DBC files and signal maps, and measure CAN links.
+//!
+//! - `ftc-can check FILE…` validates DBC files (`.dbc`) and CAN signal maps (`.toml`) and
+//!   prints what they hold; errors name the file, message, signal or key (exit code 2).
+//! - `ftc-can bench-tx` / `bench-rx` push DBC-encoded frames through a link and count
+//!   what arrives: the receiver decodes every frame with the DBC (as the gateway does) and
+//!   checks the sequence number it carries, so a lost, duplicated or reordered frame is
+//!   counted, never assumed away.
+
+use clap::{Parser, Subcommand};
+use ftc_can::dbc::Database;
+use ftc_can::signal_map::CanSignalMap;
+use ftc_can::transport::{CanEndpoint, CanLink};
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+#[derive(Parser)]
+#[command(
+    name = "ftc-can",
+    version,
+    about = "Check DBC files and CAN signal maps; measure CAN links"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Validate DBC files and CAN signal maps.
+    Check {
+        /// `.dbc` or `.toml` files.
+        files: Vec<PathBuf>,
+    },
+    /// Send `count` frames of a DBC message carrying a sequence number.
+    BenchTx {
+        /// Link string (socketcan:vcan0, slcan:tcpout:HOST:PORT, …).
+        #[arg(long)]
+        link: String,
+        /// DBC file.
+        #[arg(long, default_value = "config/can/wind-turbine.dbc")]
+        dbc: PathBuf,
+        /// Message to send (its first two signals of ≥ 16 bits carry the sequence).
+        #[arg(long, default_value = "PitchMeasured")]
+        message: String,
+        /// Frames to send.
+        #[arg(long, default_value_t = 100_000)]
+        count: u32,
+        /// Frames per second (0: as fast as the link takes them).
+        #[arg(long, default_value_t = 0.0)]
+        rate: f64,
+        /// Seconds to wait before sending (for the receiver to start).
+        #[arg(long, default_value_t = 0.0)]
+        delay_s: f64,
+    },
+    /// Receive frames of `bench-tx`, decode them with the DBC, check the sequence.
+    BenchRx {
+        /// Link string (socketcan:vcan0, slcan:tcpin:HOST:PORT, …).
+        #[arg(long)]
+        link: String,
+        /// DBC file.
+        #[arg(long, default_value = "config/can/wind-turbine.dbc")]
+        dbc: PathBuf,
+        /// Message expected.
+        #[arg(long, default_value = "PitchMeasured")]
+        message: String,
+        /// Frames expected.
+        #[arg(long, default_value_t = 100_000)]
+        count: u32,
+        /// Give up after this long without a frame.
+        #[arg(long, default_value_t = 5.0)]
+        idle_s: f64,
+        /// Write the bound address here once listening (slcan:tcpin with port 0).
+        #[arg(long)]
+        ready_file: Option<PathBuf>,
+    },
+}
+
+fn seq_signals(db: &Database, name: &str) -> Result<(usize, usize, usize), String> {
+    let mi = db
+        .messages
+        .iter()
+        .position(|m| m.name == name)
+        .ok_or_else(|| format!("{}: no message `{name}`", db.file.display()))?;
+    let m = &db.messages[mi];
+    let wide: Vec<usize> = (0..m.signals.len())
+        .filter(|&k| m.signals[k].size >= 16)
+        .collect();
+    if wide.len() < 2 {
+        return Err(format!("message {name} needs two signals of ≥ 16 bits"));
+    }
+    Ok((mi, wide[0], wide[1]))
+}
+
+/// Physical value of a signal whose raw value is `raw`.
+fn phys(db: &Database, mi: usize, k: usize, raw: u32) -> f64 {
+    let s = &db.messages[mi].signals[k];
+    raw as f64 * s.factor + s.offset
+}
+
+fn raw(db: &Database, mi: usize, k: usize, v: f64) -> u32 {
+    let s = &db.messages[mi].signals[k];
+    ((v - s.offset) / s.factor).round() as u32
+}
+
+async fn bench_tx(
+    link: &str,
+    dbc: &Path,
+    message: &str,
+    count: u32,
+    rate: f64,
+    delay_s: f64,
+) -> Result<serde_json::Value, String> {
+    let db = Database::load(dbc).map_err(|e| e.to_string())?;
+    let (mi, a, b) = seq_signals(&db, message)?;
+    let m = &db.messages[mi];
+    let mut link = CanLink::open(
+        &CanEndpoint::parse(link).map_err(|e| e.to_string())?,
+        1_000_000,
+    )
+    .await
+    .map_err(|e| e.to_string())?;
+    tokio::time::sleep(Duration::from_secs_f64(delay_s)).await;
+    let mut vals: Vec<f64> = m.signals.iter().map(|s| s.offset.max(s.min)).collect();
+    let t0 = Instant::now();
+    let mut sent = 0u32;
+    let mut not_sent = 0u32;
+    for i in 0..count {
+        vals[a] = phys(&db, mi, a, i & 0xFFFF);
+        vals[b] = phys(&db, mi, b, i >> 16);
+        let f = m.encode(&vals).map_err(|e| e.to_string())?;
+        if link.send(&f).await.map_err(|e| e.to_string())? {
+            sent += 1;
+        } else {
+            not_sent += 1;
+        }
+        if rate > 0.0 {
+            let due = t0 + Duration::from_secs_f64((i + 1) as f64 / rate);
+            let now = Instant::now();
+            if due > now {
+                tokio::time::sleep(due - now).await;
+            }
+        }
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    Ok(serde_json::json!({
+        "sent": sent, "not_sent": not_sent, "wall_s": wall,
+        "frames_per_s": sent as f64 / wall.max(1e-9), "link": link.iface(),
+    }))
+}
+
+async fn bench_rx(
+    link: &str,
+    dbc: &Path,
+    message: &str,
+    count: u32,
+    idle_s: f64,
+    ready: Option<&PathBuf>,
+) -> Result<serde_json::Value, String> {
+    let db = Database::load(dbc).map_err(|e| e.to_string())?;
+    let (mi, a, b) = seq_signals(&db, message)?;
+    let m = &db.messages[mi];
+    let mut link = CanLink::open(
+        &CanEndpoint::parse(link).map_err(|e| e.to_string())?,
+        1_000_000,
+    )
+    .await
+    .map_err(|e| e.to_string())?;
+    if let Some(p) = ready {
+        let txt = serde_json::json!({ "link": link.local_addr().map(|a| a.to_string()) });
+        std::fs::write(p, txt.to_string()).map_err(|e| format!("{}: {e}", p.display()))?;
+    }
+    let mut vals = vec![0.0; m.signals.len()];
+    let (mut got, mut gaps, mut lost, mut reordered, mut other, mut bad) =
+        (0u64, 0u64, 0u64, 0u64, 0u64, 0u64);
+    let mut next = 0u32;
+    let mut t_first: Option<Instant> = None;
+    let mut t_last = Instant::now();
+    let mut decode_ns = 0u128;
+    while got < count as u64 {
+        let f = match tokio::time::timeout(Duration::from_secs_f64(idle_s), link.recv()).await {
+            Ok(r) => r.map_err(|e| e.to_string())?,
+            Err(_) => break,
+        };
+        let now = Instant::now();
+        t_first.get_or_insert(now);
+        t_last = now;
+        if f.id() != m.id {
+            other += 1;
+            continue;
+        }
+        let t = Instant::now();
+        let r = m.decode(&f, &mut vals);
+        decode_ns += t.elapsed().as_nanos();
+        if r.is_err() {
+            bad += 1;
+            continue;
+        }
+        let seq = raw(&db, mi, a, vals[a]) | (raw(&db, mi, b, vals[b]) << 16);
+        got += 1;
+        if seq > next {
+            gaps += 1;
+            lost += (seq - next) as u64;
+        } else if seq < next {
+            reordered += 1;
+        }
+        next = seq.max(next) + 1;
+    }
+    let span = t_first.map(|t| (t_last - t).as_secs_f64()).unwrap_or(0.0);
+    Ok(serde_json::json!({
+        "received": got, "expected": count, "lost": lost + (count as u64).saturating_sub(next as u64),
+        "gaps": gaps, "reordered": reordered, "other_frames": other, "bad_frames": bad,
+        "malformed_slcan": link.counters.rx_malformed,
+        "span_s": span, "frames_per_s": if span > 0.0 { got as f64 / span } else { 0.0 },
+        "decode_ns_per_frame": if got > 0 { decode_ns as f64 / got as f64 } else { 0.0 },
+        "link": link.iface(),
+    }))
+}
+
+fn check(files: &[PathBuf]) -> Result<(), String> {
+    for f in files {
+        if f.extension().is_some_and(|e| e == "toml") {
+            let m = CanSignalMap::load(f).map_err(|e| e.to_string())?;
+            println!(
+                "{}: plant {}, DBC {} ({} messages), {} measurement / {} command / {} estimate signals, nodes gateway {} emulator {}",
+                f.display(), m.plant, m.db.file.display(), m.db.messages.len(),
+                m.measurement.bindings.len(), m.command.bindings.len(), m.estimate.bindings.len(),
+                m.nodes.gateway, m.nodes.emulator
+            );
+        } else {
+            let db = Database::load(f).map_err(|e| e.to_string())?;
+            println!("{}: {} messages", f.display(), db.messages.len());
+            for m in &db.messages {
+                println!(
+                    "  {} 0x{:X} {} bytes: {}",
+                    m.name,
+                    m.id.raw(),
+                    m.size,
+                    m.signals
+                        .iter()
+                        .map(|s| s.name.as_str())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                );
+            }
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("runtime");
+    let r = match &cli.cmd {
+        Cmd::Check { files } => check(files).map(|_| None),
+        Cmd::BenchTx {
+            link,
+            dbc,
+            message,
+            count,
+            rate,
+            delay_s,
+        } => rt
+            .block_on(bench_tx(link, dbc, message, *count, *rate, *delay_s))
+            .map(Some),
+        Cmd::BenchRx {
+            link,
+            dbc,
+            message,
+            count,
+            idle_s,
+            ready_file,
+        } => rt
+            .block_on(bench_rx(
+                link,
+                dbc,
+                message,
+                *count,
+                *idle_s,
+                ready_file.as_ref(),
+            ))
+            .map(Some),
+    };
+    match r {
+        Ok(Some(v)) => {
+            println!("{v}");
+            ExitCode::SUCCESS
+        }
+        Ok(None) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(if matches!(cli.cmd, Cmd::Check { .. }) {
+                2
+            } else {
+                1
+            })
+        }
+    }
+}
