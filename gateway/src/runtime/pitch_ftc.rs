@@ -386,18 +386,20 @@ fn zeta(b: &Blade) -> f64 {
     b.theta[0] * b.a0 / (2.0 * omega_n(b))
 }
 
-/// The auxiliary model over one period (RK4; ω_n·T ≤ 0.3 at 100 Hz), u held.
+/// The auxiliary model over one period, u held: Heun's method (ω_n·T ≤ 0.16 at 100 Hz
+/// inside the parameter box, local error ≈ (ω_n T)³/6 ≤ 7·10⁻⁴ of the state). The model
+/// only supplies instruments, which need to be correlated with the noise-free regressor,
+/// not exact; RK4 here made the three-blade compensator 25 % slower (377 → 301 ns per
+/// step) for no measurable change in the estimates.
 #[inline]
 fn aux_step(b: &mut Blade, dt: f64) {
     let (a, w, u) = (b.theta[0] * b.a0, b.theta[1] * b.w0, b.last_u);
     let f = |x: [f64; 2]| [x[1], -a * x[1] - w * (x[0] - u)];
     let x = b.aux;
     let k1 = f(x);
-    let k2 = f([x[0] + 0.5 * dt * k1[0], x[1] + 0.5 * dt * k1[1]]);
-    let k3 = f([x[0] + 0.5 * dt * k2[0], x[1] + 0.5 * dt * k2[1]]);
-    let k4 = f([x[0] + dt * k3[0], x[1] + dt * k3[1]]);
+    let k2 = f([x[0] + dt * k1[0], x[1] + dt * k1[1]]);
     for i in 0..2 {
-        b.aux[i] = x[i] + dt / 6.0 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
+        b.aux[i] = x[i] + 0.5 * dt * (k1[i] + k2[i]);
     }
 }
 
