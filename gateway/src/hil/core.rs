@@ -882,3 +882,172 @@ impl GatewayCore {
 fn short(estimate: &str) -> &str {
     estimate.rsplit(':').next().unwrap_or(estimate)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::hil::config::GatewayFile;
+    use bus::codec::{FrameParser, Framing};
+    use std::path::Path;
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::Arc;
+
+    /// A law that asks for more than the front motor can give and counts its steps.
+    struct Greedy(Arc<AtomicU64>);
+
+    impl Controller for Greedy {
+        fn name(&self) -> &str {
+            "greedy"
+        }
+        fn step(&mut self, _now: SimTime, _y: &[f64], u: &mut [f64]) {
+            self.0.fetch_add(1, Ordering::Relaxed);
+            u[0] = 20.0;
+            u[1] = -3.0;
+        }
+    }
+
+    fn core(toml_cfg: &str) -> (GatewayCore, Arc<AtomicU64>) {
+        let cfg = toml::from_str::<GatewayFile>(toml_cfg)
+            .unwrap()
+            .validate(Path::new("t.toml"), Path::new(""))
+            .unwrap();
+        let plant = plants::models::builtin("helicopter").unwrap();
+        let spec = plant.spec().clone();
+        let map = bus::signal_map::SignalMap::from_str_at(
+            bus::signal_map::builtin("helicopter").unwrap(),
+            Path::new("helicopter.toml"),
+        )
+        .unwrap();
+        let outs: Vec<&str> = spec.outputs.iter().map(|s| s.name.as_str()).collect();
+        let ins: Vec<&str> = spec.inputs.iter().map(|s| s.name.as_str()).collect();
+        let steps = Arc::new(AtomicU64::new(0));
+        let core = GatewayCore::new(CoreSetup {
+            cfg,
+            map: map.resolve(&outs, &ins).unwrap(),
+            spec,
+            dt_ns: 1_000_000,
+            law: Law::Control(Box::new(Greedy(steps.clone()))),
+            publish_names: Default::default(),
+            publish_every: 10,
+            encoder: Encoder::new(245, 191, None),
+        });
+        (core, steps)
+    }
+
+    fn frame_of(msg: &MavMessage, sys: u8) -> (Frame, Vec<u8>, MavMessage) {
+        let mut enc = Encoder::new(sys, 1, None);
+        let mut b = [0u8; MAX_FRAME];
+        let n = enc.encode(msg, 0, &mut b);
+        let mut p = FrameParser::new(Framing::Datagram, None);
+        p.push(&b[..n]);
+        let (f, m) = p.next_message().unwrap();
+        (f, b[..n].to_vec(), m)
+    }
+
+    fn heartbeat(hil: bool) -> MavMessage {
+        let mut mode = MavModeFlag::MAV_MODE_FLAG_CUSTOM_MODE_ENABLED;
+        if hil {
+            mode |= MavModeFlag::MAV_MODE_FLAG_HIL_ENABLED;
+        }
+        MavMessage::HEARTBEAT(HEARTBEAT_DATA {
+            base_mode: mode,
+            ..Default::default()
+        })
+    }
+
+    fn measurement(time_usec: u64) -> MavMessage {
+        MavMessage::HIL_STATE_QUATERNION(HIL_STATE_QUATERNION_DATA {
+            time_usec,
+            attitude_quaternion: [1.0, 0.0, 0.0, 0.0],
+            ..Default::default()
+        })
+    }
+
+    fn feed(c: &mut GatewayCore, now_ns: u64, msg: &MavMessage, sys: u8) {
+        let (f, raw, m) = frame_of(msg, sys);
+        c.handle_plant(now_ns, &f, &raw, &m, 0);
+    }
+
+    /// The HIL_ACTUATOR_CONTROLS the core queued (and how many frames in all).
+    fn commands(c: &mut GatewayCore) -> Vec<HIL_ACTUATOR_CONTROLS_DATA> {
+        let mut out = Vec::new();
+        while let Some(o) = c.poll_transmit() {
+            let mut p = FrameParser::new(Framing::Datagram, None);
+            p.push(&o.buf[..o.len]);
+            if let Some((_, MavMessage::HIL_ACTUATOR_CONTROLS(d))) = p.next_message() {
+                assert!(o.is_command && o.link == LinkId::Plant);
+                out.push(d);
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn control_clamps_echoes_the_time_and_answers_a_resend_from_the_cache() {
+        let (mut c, steps) = core("gains = 'g.toml'\nplant_system_id = 1");
+        feed(&mut c, 0, &heartbeat(true), 1);
+        feed(&mut c, 1, &measurement(5000), 1);
+        let cmd = commands(&mut c);
+        assert_eq!(cmd.len(), 1);
+        assert_eq!(cmd[0].time_usec, 5000);
+        assert!(cmd[0]
+            .flags
+            .contains(HilActuatorControlsFlags::HIL_ACTUATOR_CONTROLS_FLAGS_LOCKSTEP));
+        // 20 V clamped to the motor's 12 V (controls are V / 12), -3 V passes.
+        assert_eq!((cmd[0].controls[0], cmd[0].controls[1]), (1.0, -0.25));
+        assert_eq!(c.stats.saturated_commands, 1);
+        // The emulator's resend: the same answer again, the law not stepped twice.
+        feed(&mut c, 2, &measurement(5000), 1);
+        assert_eq!(commands(&mut c).len(), 1);
+        assert_eq!((c.stats.duplicates, steps.load(Ordering::Relaxed)), (1, 1));
+        // Older than the last: dropped. Another system: dropped.
+        feed(&mut c, 3, &measurement(4000), 1);
+        feed(&mut c, 4, &measurement(6000), 7);
+        assert!(commands(&mut c).is_empty());
+        assert_eq!((c.stats.stale, c.stats.wrong_source), (1, 1));
+        assert_eq!(c.stats.measurements, 1);
+    }
+
+    #[test]
+    fn no_actuator_output_to_a_plant_without_the_hil_flag() {
+        let (mut c, steps) = core("gains = 'g.toml'");
+        feed(&mut c, 0, &heartbeat(false), 1);
+        feed(&mut c, 1, &measurement(0), 1);
+        assert!(commands(&mut c).is_empty());
+        assert_eq!(steps.load(Ordering::Relaxed), 1, "the loop still runs");
+        assert_eq!(c.stats.refused_no_hil, 1);
+        assert!(c.announcements[0].contains("HIL_ENABLED"));
+        // Unless the config says so.
+        let (mut c, _) = core("gains = 'g.toml'\nallow_without_hil_flag = true");
+        feed(&mut c, 1, &measurement(0), 1);
+        assert_eq!(commands(&mut c).len(), 1);
+    }
+
+    #[test]
+    fn link_loss_holds_the_last_command_then_recovers() {
+        let (mut c, _) =
+            core("gains = 'g.toml'\n[failsafe]\ntimeout_periods = 30\naction = 'hold'");
+        feed(&mut c, 0, &heartbeat(true), 1);
+        feed(&mut c, 1_000_000, &measurement(1000), 1);
+        assert_eq!(commands(&mut c).len(), 1);
+        // 30 periods (30 ms) of silence: failsafe, announced, the held command every period.
+        c.handle_timeout(20_000_000, 0);
+        assert!(!c.in_failsafe());
+        for k in 0..5u64 {
+            c.handle_timeout(40_000_000 + k * 1_000_000, 0);
+        }
+        assert!(c.in_failsafe());
+        let held = commands(&mut c);
+        assert_eq!(held.len(), 5, "one failsafe command per period");
+        assert!(held
+            .iter()
+            .all(|d| (d.controls[0], d.controls[1]) == (1.0, -0.25)));
+        assert_eq!(c.stats.failsafe_commands, 5);
+        assert!(c.announcements.iter().any(|a| a.contains("no measurement")));
+        // Data resumes: recovery, announced once.
+        feed(&mut c, 50_000_000, &measurement(50_000), 1);
+        assert!(!c.in_failsafe());
+        assert_eq!(c.failsafe_counts(), (1, 1, 0, 0));
+        assert!(c.announcements.iter().any(|a| a.contains("back after")));
+    }
+}
