@@ -6,12 +6,16 @@
 //! `u = K x̂ + K_f f̂_a − ϱ s/(‖s‖ + θ₀)`, `s = S_z ẑ + S_y y`, `ϱ = η̂ + ε`, `dη̂/dt = σ‖s‖`.
 //! `s = N₁x̂` (5.25) and `s = N₂(y − F_s f̂_s)` (5.59) are both of that form.
 //!
-//! No IO, no clock. **Discretisation**: as [`super::nonlinear_loop`], the controller state
-//! (ξ, η̂) follows its ODE with y held over the period, one RK4 step per period with the
-//! law recomputed at every stage; the command of the period is the law at its start.
-//! θ₀ = 0 is the book's discontinuous unit vector; θ₀ > 0 its boundary-layer smoothing
-//! (see `SimultaneousOptions::smoothing_width`). Matrices are stored flat, row-major, and
-//! every buffer is allocated in `new`: a step does not allocate.
+//! No IO, no clock. **Discretisation** (exponential integrator, as the chapter 9 loop): with
+//! y and the non-linear remainder Δ = u − u_l (switching term and clamp correction) held
+//! over the period, the observer with the linear law inside is linear,
+//! `ξ̇ = (M + GU_z)ξ + (G(U_zH + U_y) + L)y + GΔ`, and is discretised exactly once in `new`
+//! (ZOH); η̂ advances by T·σ‖s‖. The command of the period is the law at its start. (The
+//! first version integrated with RK4 and the law at every stage: 321/413 ns per step at the
+//! DC-motor sizes, above the 200 ns target.) θ₀ = 0 is the book's discontinuous unit
+//! vector; θ₀ > 0 its boundary-layer smoothing (see `SimultaneousOptions::smoothing_width`).
+//! Matrices are stored flat, row-major, and every buffer is allocated in `new`: a step
+//! does not allocate.
 #![allow(non_snake_case)]
 
 use crate::gains::{Gains, GainsError, Rows};
@@ -101,15 +105,16 @@ impl Flat {
 #[derive(Clone, Debug)]
 pub struct SmcFtcLoop {
     name: String,
-    M: Flat,
-    G: Flat,
     // Composed once: u_l = U_z ẑ + U_y y, s = S_z ẑ + S_y y.
     Uz: Flat,
     Uy: Flat,
     Sz: Flat,
     Sy: Flat,
-    L: Flat,
     H: Flat,
+    // Exact ZOH of the linear part: ξ⁺ = Φξ + Γ_y y + Γ_n Δ.
+    Phi: Flat,
+    Gam_y: Flat,
+    Gam_n: Flat,
     Xz: Flat,
     Xy: Flat,
     epsilon: f64,
@@ -130,12 +135,10 @@ pub struct SmcFtcLoop {
     // Work.
     y: Vec<f64>,
     Hy: Vec<f64>,
-    Ly: Vec<f64>,
     Uyy: Vec<f64>,
     Syy: Vec<f64>,
-    kxi: [Vec<f64>; 4],
-    keta: [f64; 4],
-    xi_tmp: Vec<f64>,
+    xi_next: Vec<f64>,
+    delta: Vec<f64>,
     zhat: Vec<f64>,
     s: Vec<f64>,
     u: Vec<f64>,
@@ -215,8 +218,29 @@ impl SmcFtcLoop {
         for (i, &r) in smc.fault_rows.iter().enumerate() {
             Sf[(i, r)] = 1.0;
         }
-        let Uz = Rows::from_matrix(&(&K * &Xz + &Kf * &Sf));
+        let Uzm = &K * &Xz + &Kf * &Sf;
+        let Uz = Rows::from_matrix(&Uzm);
         let Uy = mul(&K, &Xy);
+        let Mm = smc.M.to_matrix("smc.M", nz, nz)?;
+        let Gm = smc.G.to_matrix("smc.G", nz, m)?;
+        let Lm = smc.L.to_matrix("smc.L", nz, p)?;
+        let Hm = smc.H.to_matrix("smc.H", nz, p)?;
+        let Acl = &Mm + &Gm * &Uzm;
+        let By = &Gm * (&Uzm * &Hm + &K * &Xy) + &Lm;
+        let dim = nz + p + m;
+        let mut big = nalgebra::DMatrix::zeros(dim, dim);
+        big.view_mut((0, 0), (nz, nz)).copy_from(&(&Acl * dt_s));
+        big.view_mut((0, nz), (nz, p)).copy_from(&(&By * dt_s));
+        big.view_mut((0, nz + p), (nz, m)).copy_from(&(&Gm * dt_s));
+        let e = big.exp();
+        if e.iter().any(|v| !v.is_finite()) {
+            return Err(GainsError::NonFinite {
+                key: "smc (discretised loop)".into(),
+            });
+        }
+        let Phi = Rows::from_matrix(&e.view((0, 0), (nz, nz)).into_owned());
+        let Gam_y = Rows::from_matrix(&e.view((0, nz), (nz, p)).into_owned());
+        let Gam_n = Rows::from_matrix(&e.view((0, nz + p), (nz, m)).into_owned());
         let mut signal_names: Vec<String> = dm
             .state_map
             .iter()
@@ -246,14 +270,14 @@ impl SmcFtcLoop {
         let z = vec![0.0; nz];
         Ok(SmcFtcLoop {
             name: gains.provenance.strategy.clone(),
-            M: Flat::from_rows(&smc.M, "smc.M", nz, nz)?,
-            G: Flat::from_rows(&smc.G, "smc.G", nz, m)?,
             Uz: Flat::from_rows(&Uz, "smc.K·Xz + Kf", m, nz)?,
             Uy: Flat::from_rows(&Uy, "smc.K·Xy", m, p)?,
             Sz: Flat::from_rows(&smc.Sz, "smc.Sz", m, nz)?,
             Sy: Flat::from_rows(&smc.Sy, "smc.Sy", m, p)?,
-            L: Flat::from_rows(&smc.L, "smc.L", nz, p)?,
             H: Flat::from_rows(&smc.H, "smc.H", nz, p)?,
+            Phi: Flat::from_rows(&Phi, "Φ", nz, nz)?,
+            Gam_y: Flat::from_rows(&Gam_y, "Γ_y", nz, p)?,
+            Gam_n: Flat::from_rows(&Gam_n, "Γ_n", nz, m)?,
             Xz: Flat::from_rows(&smc.Xz, "smc.Xz", n, nz)?,
             Xy: Flat::from_rows(&smc.Xy, "smc.Xy", n, p)?,
             epsilon: smc.epsilon,
@@ -282,12 +306,10 @@ impl SmcFtcLoop {
             eta: 0.0,
             y: vec![0.0; p],
             Hy: z.clone(),
-            Ly: z.clone(),
             Uyy: vec![0.0; m],
             Syy: vec![0.0; m],
-            kxi: [z.clone(), z.clone(), z.clone(), z.clone()],
-            keta: [0.0; 4],
-            xi_tmp: z.clone(),
+            xi_next: z.clone(),
+            delta: vec![0.0; m],
             zhat: z.clone(),
             s: vec![0.0; m],
             u: vec![0.0; m],
@@ -297,49 +319,6 @@ impl SmcFtcLoop {
             xhat0: vec![0.0; n],
             signal_names,
         })
-    }
-
-    /// The law and the derivatives at (ξ = `xi_tmp` if `tmp` else `xi`, η̂ = `eta`) with y
-    /// held: writes u and `kxi[k]`, returns dη̂/dt.
-    #[inline(always)]
-    fn rhs(&mut self, tmp: bool, eta: f64, k: usize) -> f64 {
-        let xi = if tmp { &self.xi_tmp } else { &self.xi };
-        for ((z, x), h) in self.zhat.iter_mut().zip(xi).zip(&self.Hy) {
-            *z = x + h;
-        }
-        self.Uz.apply(&self.zhat, &mut self.u, false);
-        self.Sz.apply(&self.zhat, &mut self.s, false);
-        let mut sn2 = 0.0;
-        for ((s, sy), (u, uy)) in self
-            .s
-            .iter_mut()
-            .zip(&self.Syy)
-            .zip(self.u.iter_mut().zip(&self.Uyy))
-        {
-            *s += sy;
-            *u += uy;
-            sn2 += *s * *s;
-        }
-        let sn = sn2.sqrt();
-        let denom = sn + self.theta0;
-        if denom > 0.0 {
-            let g = (eta + self.epsilon) / denom;
-            for (u, s) in self.u.iter_mut().zip(&self.s) {
-                *u -= g * s;
-            }
-        }
-        self.s_norm = sn;
-        for ((u, lo), hi) in self.u.iter_mut().zip(&self.u_lo).zip(&self.u_hi) {
-            *u = u.clamp(*lo, *hi);
-        }
-        let xi = if tmp { &self.xi_tmp } else { &self.xi };
-        let dz = &mut self.kxi[k];
-        self.M.apply(xi, dz, false);
-        self.G.apply(&self.u, dz, true);
-        for (d, l) in dz.iter_mut().zip(&self.Ly) {
-            *d += l;
-        }
-        self.sigma * sn
     }
 
     /// Current estimate ẑ (period start).
@@ -368,34 +347,49 @@ impl Controller for SmcFtcLoop {
             self.y[k] = y_plant[i];
         }
         self.H.apply(&self.y, &mut self.Hy, false);
-        self.L.apply(&self.y, &mut self.Ly, false);
+        for ((z, x), h) in self.zhat.iter_mut().zip(&self.xi).zip(&self.Hy) {
+            *z = x + h;
+        }
+        // Linear law u_l = U_z ẑ + U_y y and sliding variable s = S_z ẑ + S_y y.
         self.Uy.apply(&self.y, &mut self.Uyy, false);
         self.Sy.apply(&self.y, &mut self.Syy, false);
-        self.keta[0] = self.rhs(false, self.eta, 0);
-        self.u_out.copy_from_slice(&self.u);
+        self.Uz.apply(&self.zhat, &mut self.u, false);
+        self.Sz.apply(&self.zhat, &mut self.s, false);
+        let mut sn2 = 0.0;
+        for ((s, sy), (u, uy)) in self
+            .s
+            .iter_mut()
+            .zip(&self.Syy)
+            .zip(self.u.iter_mut().zip(&self.Uyy))
+        {
+            *s += sy;
+            *u += uy;
+            sn2 += *s * *s;
+        }
+        let sn = sn2.sqrt();
+        self.s_norm = sn;
+        // Switching term and clamp; Δ = u − u_l is held through the period.
+        let denom = sn + self.theta0;
+        let g = if denom > 0.0 {
+            (self.eta + self.epsilon) / denom
+        } else {
+            0.0
+        };
+        for i in 0..self.u.len() {
+            let ul = self.u[i];
+            let uo = (ul - g * self.s[i]).clamp(self.u_lo[i], self.u_hi[i]);
+            self.u_out[i] = uo;
+            self.delta[i] = uo - ul;
+        }
         self.zhat0.copy_from_slice(&self.zhat);
         self.Xz.apply(&self.zhat0, &mut self.xhat0, false);
         self.Xy.apply(&self.y, &mut self.xhat0, true);
-        let h = self.dt_s;
-        let e0 = self.eta;
-        for (stage, c) in [(1usize, 0.5), (2, 0.5), (3, 1.0)] {
-            for ((t, x), k) in self
-                .xi_tmp
-                .iter_mut()
-                .zip(&self.xi)
-                .zip(&self.kxi[stage - 1])
-            {
-                *t = x + c * h * k;
-            }
-            let eta_s = e0 + c * h * self.keta[stage - 1];
-            self.keta[stage] = self.rhs(true, eta_s, stage);
-        }
-        let h6 = h / 6.0;
-        let [k1, k2, k3, k4] = &self.kxi;
-        for i in 0..self.xi.len() {
-            self.xi[i] += h6 * (k1[i] + 2.0 * (k2[i] + k3[i]) + k4[i]);
-        }
-        self.eta += h6 * (self.keta[0] + 2.0 * (self.keta[1] + self.keta[2]) + self.keta[3]);
+        // ξ⁺ = Φξ + Γ_y y + Γ_n Δ; η̂⁺ = η̂ + Tσ‖s‖.
+        self.Phi.apply(&self.xi, &mut self.xi_next, false);
+        self.Gam_y.apply(&self.y, &mut self.xi_next, true);
+        self.Gam_n.apply(&self.delta, &mut self.xi_next, true);
+        std::mem::swap(&mut self.xi, &mut self.xi_next);
+        self.eta += self.dt_s * self.sigma * sn;
         u_plant.fill(0.0);
         for ((&i, ud), u0) in self
             .input_map

@@ -1,0 +1,243 @@
+//! Chapters 5–7 strategies: design time beside cvxpy + Clarabel on the same exported
+//! problems, and the observer + controller step cost of their run-time loops.
+//!
+//! `FTC_PYTHON=.venv/bin/python cargo bench -p ftc-gateway --bench strategies_ch57`
+//! Part 1 (plain timing, printed as a Markdown table): for each (plant, strategy), the
+//! median wall time of the whole Rust design over 5 runs (1 for n ≥ 16), the Rust time of
+//! its LMI solves alone (assembly + Clarabel), and `prob.solve` of cvxpy + Clarabel on the
+//! same problems exported to JSON (scripts/peers/solve_lmi.py). Random plants of 4–24
+//! states meet Assumptions 5.1–5.5 and have a stable sliding motion for Y = 0.
+//! Part 2 (criterion): one `Controller::step` of the sliding-mode ASUIO loop at the
+//! DC-motor (reduced and full order) and aircraft sizes, and of the chapter 6 loop (the
+//! FtcLoop with the augmented Luenberger observer) at the aircraft size.
+//! Results: docs/bench-strategies.md.
+#![allow(non_snake_case)]
+
+use criterion::Criterion;
+use ftc_gateway::design::simultaneous::{sliding_motion, switching_matrix, Chapter5Model};
+use ftc_gateway::design::{design, Design, DesignOptions, Strategy};
+use ftc_gateway::lmi::testbed::SeededRng;
+use nalgebra::DMatrix;
+use plants::design::DesignModel;
+use plants::models::builtin;
+use plants::time::SimTime;
+use std::hint::black_box;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+/// A seeded random plant for chapter 5 (m = 1, matched fault, one sensor fault).
+fn random_ch5_plant(n: usize, p: usize, seed: u64) -> DesignModel {
+    let mut rng = SeededRng::new(seed);
+    loop {
+        let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.5;
+        let B = rng.normal_matrix(n, 1);
+        let C = rng.normal_matrix(p, n);
+        let mut dm = DesignModel::linear(A, B.clone(), C);
+        dm.D = rng.normal_matrix(n, 1) * 0.3;
+        dm.D2 = DMatrix::zeros(p, 1);
+        dm.F = B * 0.5;
+        dm.fault_names = vec!["fa".into()];
+        dm.Fs = rng.normal_matrix(p, 1);
+        dm.sensor_fault_names = vec!["fs".into()];
+        dm.M = Some(DMatrix::identity(n, n) * 0.1);
+        dm.N = Some(DMatrix::identity(n, n) * 0.1);
+        let model = Chapter5Model::new(&dm, None);
+        let Nx = if p < n {
+            switching_matrix(&(&model.C * &model.B), &DMatrix::zeros(1, p)) * &model.C
+        } else {
+            switching_matrix(&model.B, &DMatrix::zeros(1, n))
+        };
+        let ok = sliding_motion(&model.A, &model.B, &Nx)
+            .iter()
+            .all(|c| c.re < -1e-3);
+        if ok && model.check_assumptions(p < n).is_ok() {
+            return dm;
+        }
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    v[v.len() / 2]
+}
+
+fn design_table() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let python = std::env::var_os("FTC_PYTHON")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| root.join(".venv/bin/python"));
+    let dir = std::env::temp_dir().join(format!("ftc-bench-ch57-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let mut cases: Vec<(String, DesignModel, Strategy)> = vec![
+        (
+            "dc-motor".into(),
+            builtin("dc-motor").unwrap().design_model(),
+            Strategy::SimultaneousState,
+        ),
+        (
+            "dc-motor".into(),
+            builtin("dc-motor").unwrap().design_model(),
+            Strategy::SimultaneousOutput,
+        ),
+        (
+            "loe-example".into(),
+            builtin("loe-example").unwrap().design_model(),
+            Strategy::SimultaneousOutput,
+        ),
+        (
+            "aircraft".into(),
+            builtin("aircraft").unwrap().design_model(),
+            Strategy::SimultaneousOutput,
+        ),
+    ];
+    cases.push((
+        "aircraft".into(),
+        builtin("aircraft").unwrap().design_model(),
+        Strategy::RobustDecoupling,
+    ));
+    for n in [4usize, 8, 16, 24] {
+        cases.push((
+            format!("random-{n}"),
+            random_ch5_plant(n, n, 900 + n as u64),
+            Strategy::SimultaneousState,
+        ));
+        cases.push((
+            format!("random-{n}"),
+            random_ch5_plant(n, n / 2 + 1, 950 + n as u64),
+            Strategy::SimultaneousOutput,
+        ));
+    }
+    let mut rows = Vec::new();
+    for (name, dm, s) in &cases {
+        let opts = DesignOptions::default();
+        let runs = if dm.n() >= 16 { 1 } else { 5 };
+        let mut times = Vec::new();
+        let mut last: Option<Design> = None;
+        let mut failed = None;
+        for _ in 0..runs {
+            let t0 = Instant::now();
+            match design(dm, name, *s, &opts) {
+                Ok(d) => last = Some(d),
+                Err(e) => {
+                    failed = Some(e.to_string());
+                    break;
+                }
+            }
+            times.push(t0.elapsed().as_secs_f64());
+        }
+        let Some(d) = last else {
+            let why: String = failed.unwrap_or_default().chars().take(140).collect();
+            let row = format!(
+                "| {name} | {s} | {} | – | design refused: {why} | | | |",
+                dm.n()
+            );
+            println!("{row}");
+            rows.push(row);
+            continue;
+        };
+        let rust_solves: f64 = d
+            .problems
+            .iter()
+            .map(|p| p.info.solve_time_s + p.info.build_time_s)
+            .sum();
+        let files: Vec<PathBuf> = d
+            .problems
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let f = dir.join(format!("{name}-{s}-{i:03}.json"));
+                std::fs::write(&f, p.problem.to_json()).unwrap();
+                f
+            })
+            .collect();
+        let out = dir.join(format!("{name}-{s}-result.json"));
+        let status = Command::new(&python)
+            .arg(root.join("scripts/peers/solve_lmi.py"))
+            .args(["--solvers", "CLARABEL", "--out"])
+            .arg(&out)
+            .args(&files)
+            .env("OPENBLAS_NUM_THREADS", "1")
+            .output();
+        let cvx: f64 = match status {
+            Ok(o) if o.status.success() => {
+                let v: serde_json::Value =
+                    serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+                v.as_object()
+                    .unwrap()
+                    .values()
+                    .map(|r| r["CLARABEL"]["solve_time_s"].as_f64().unwrap_or(f64::NAN))
+                    .sum()
+            }
+            _ => f64::NAN,
+        };
+        let row = format!(
+            "| {name} | {s} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1}× |",
+            dm.n(),
+            d.problems.len(),
+            1e3 * median(times),
+            1e3 * rust_solves,
+            1e3 * cvx,
+            cvx / rust_solves
+        );
+        println!("{row}");
+        rows.push(row);
+    }
+    println!("\n| plant | strategy | n | LMI solves | Rust design (median, ms) | Rust LMIs (ms) | cvxpy+Clarabel same LMIs (ms) | cvxpy / Rust |");
+    println!("|---|---|---|---|---|---|---|---|");
+    for r in rows {
+        println!("{r}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+fn step_cost(c: &mut Criterion) {
+    for (plant, s) in [
+        ("dc-motor", Strategy::SimultaneousState),
+        ("dc-motor", Strategy::SimultaneousOutput),
+        ("aircraft", Strategy::SimultaneousOutput),
+        ("aircraft", Strategy::RobustDecoupling),
+    ] {
+        let p = builtin(plant).unwrap();
+        let dm = p.design_model();
+        let d = match design(&dm, plant, s, &DesignOptions::default()) {
+            Ok(d) => d,
+            Err(e) => {
+                println!("step cost {plant} {s}: design refused ({e})");
+                continue;
+            }
+        };
+        let mut l = ftc_gateway::runtime::build_loop(&d.gains, &dm, p.spec(), 1e-4).unwrap();
+        let ny = p.spec().outputs.len();
+        let nu = p.spec().inputs.len();
+        let y: Vec<f64> = (0..ny).map(|i| 0.1 * (i as f64 + 1.0)).collect();
+        let mut u = vec![0.0; nu];
+        let nz = d
+            .gains
+            .smc
+            .as_ref()
+            .map(|g| g.M.0.len())
+            .unwrap_or(d.gains.observer.N.0.len());
+        c.bench_function(&format!("step {plant} {s} (n_z = {nz})"), |b| {
+            b.iter(|| {
+                l.step(SimTime::ZERO, black_box(&y), &mut u);
+                black_box(&u);
+            })
+        });
+    }
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        return;
+    }
+    let mut c = Criterion::default()
+        .measurement_time(std::time::Duration::from_secs(3))
+        .warm_up_time(std::time::Duration::from_secs(1))
+        .configure_from_args();
+    step_cost(&mut c);
+    c.final_summary();
+    if std::env::var_os("FTC_BENCH_SKIP_DESIGN").is_none() {
+        design_table();
+    }
+}
