@@ -375,7 +375,13 @@ fn lockstep_over_udp_converges_and_equals_the_in_process_run() {
     );
     let p = json(&out);
     assert_eq!(p["bad"], 0);
-    assert_eq!(p["types"]["HIL_ACTUATOR_CONTROLS"], 20000);
+    // One command per step, plus the failsafe's if the emulator's end outlasted the
+    // timeout before the SIGTERM (a loaded machine).
+    assert_eq!(
+        p["types"]["HIL_ACTUATOR_CONTROLS"].as_u64().unwrap(),
+        20000 + g["stats"]["failsafe_commands"].as_u64().unwrap(),
+        "{p}"
+    );
     assert_eq!(p["types"]["HIL_STATE_QUATERNION"], 20000);
     assert!(p["types"]["NAMED_VALUE_FLOAT"].as_u64().unwrap() >= 2000 * 6);
 }
