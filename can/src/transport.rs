@@ -151,6 +151,9 @@ pub enum OpenError {
     },
 }
 
+/// Receive buffer asked for on SocketCAN sockets, bytes.
+pub const RX_BUFFER_BYTES: libc::c_int = 4 << 20;
+
 /// Whether this kernel can open CAN_RAW sockets (probes with a bare `socket(2)`).
 pub fn kernel_has_can() -> Result<(), io::Error> {
     // SAFETY: plain socket(2) call; the fd is closed at once.
@@ -348,13 +351,35 @@ impl CanLink {
                     }
                 };
                 use socketcan::SocketOptions;
+                let big_rx = |fd: std::os::fd::RawFd| {
+                    // room for bursts (~1 KiB of kernel memory per frame): SO_RCVBUFFORCE
+                    // when privileged, else SO_RCVBUF up to net.core.rmem_max
+                    let size: libc::c_int = RX_BUFFER_BYTES;
+                    for opt in [libc::SO_RCVBUFFORCE, libc::SO_RCVBUF] {
+                        // SAFETY: setsockopt with a c_int option value on our own socket.
+                        let r = unsafe {
+                            libc::setsockopt(
+                                fd,
+                                libc::SOL_SOCKET,
+                                opt,
+                                &size as *const libc::c_int as *const libc::c_void,
+                                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+                            )
+                        };
+                        if r == 0 {
+                            break;
+                        }
+                    }
+                };
                 let inner = if *fd {
                     let s = socketcan::tokio::CanFdSocket::open(iface).map_err(map)?;
                     s.set_error_filter_accept_all().map_err(map)?;
+                    big_rx(s.as_raw_fd());
                     Inner::Fd(s)
                 } else {
                     let s = socketcan::tokio::CanSocket::open(iface).map_err(map)?;
                     s.set_error_filter_accept_all().map_err(map)?;
+                    big_rx(s.as_raw_fd());
                     Inner::Classic(s)
                 };
                 (inner, iface.clone())
@@ -682,9 +707,14 @@ impl Slcan {
                 }
                 SlcanIo::Serial(s) => {
                     let n = s.read(buf).await?;
-                    if n > 0 {
-                        return Ok(n);
+                    if n == 0 {
+                        // the device went away (USB unplugged, pty master closed)
+                        return Err(io::Error::new(
+                            io::ErrorKind::UnexpectedEof,
+                            "SLCAN serial device closed",
+                        ));
                     }
+                    return Ok(n);
                 }
                 SlcanIo::Pty { master, .. } => {
                     let mut guard = master.readable().await?;

@@ -633,7 +633,7 @@ fn bad_input_is_counted_and_heartbeat_loss_triggers_the_failsafe() {
                 "--plant-link",
                 "slcan:tcpin:127.0.0.1:0",
                 "--idle-exit-s",
-                "1.0",
+                "2.5",
             ])
             .arg("--ready-file")
             .arg(dir.join("ready.json"))

@@ -611,6 +611,9 @@ pub async fn run(args: CanEmulatorArgs) -> Result<CanEmulatorReport> {
             }
         }
     }
+    // give the peer time to read the last frames before the link closes (a pty drops
+    // what its reader has not read when the master side closes)
+    tokio::time::sleep(Duration::from_millis(200)).await;
     if let Some(l) = log.as_mut() {
         l.flush().context("flushing the candump log")?;
     }

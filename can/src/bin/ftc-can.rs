@@ -77,6 +77,10 @@ enum Cmd {
     },
 }
 
+/// The sequence number rides in two signals as `lo + hi · SEQ_BASE`, each raw value kept
+/// inside the DBC range of a 16-bit signal such as a pitch angle (50,000 steps).
+const SEQ_BASE: u32 = 40_000;
+
 fn seq_signals(db: &Database, name: &str) -> Result<(usize, usize, usize), String> {
     let mi = db
         .messages
@@ -127,8 +131,8 @@ async fn bench_tx(
     let mut sent = 0u32;
     let mut not_sent = 0u32;
     for i in 0..count {
-        vals[a] = phys(&db, mi, a, i & 0xFFFF);
-        vals[b] = phys(&db, mi, b, i >> 16);
+        vals[a] = phys(&db, mi, a, i % SEQ_BASE);
+        vals[b] = phys(&db, mi, b, i / SEQ_BASE);
         let f = m.encode(&vals).map_err(|e| e.to_string())?;
         if link.send(&f).await.map_err(|e| e.to_string())? {
             sent += 1;
@@ -144,6 +148,16 @@ async fn bench_tx(
         }
     }
     let wall = t0.elapsed().as_secs_f64();
+    // read what the peer sent back (SLCAN acks) before closing: a TCP socket closed with
+    // unread data resets the connection, and the peer could lose frames still in flight
+    let _ = tokio::time::timeout(Duration::from_millis(500), async {
+        loop {
+            if link.recv().await.is_err() {
+                break;
+            }
+        }
+    })
+    .await;
     Ok(serde_json::json!({
         "sent": sent, "not_sent": not_sent, "wall_s": wall,
         "frames_per_s": sent as f64 / wall.max(1e-9), "link": link.iface(),
@@ -197,7 +211,7 @@ async fn bench_rx(
             bad += 1;
             continue;
         }
-        let seq = raw(&db, mi, a, vals[a]) | (raw(&db, mi, b, vals[b]) << 16);
+        let seq = raw(&db, mi, a, vals[a]) + raw(&db, mi, b, vals[b]) * SEQ_BASE;
         got += 1;
         if seq > next {
             gaps += 1;
