@@ -62,7 +62,11 @@ async fn exchange(link_str: &str, channel: impl Fn(&CanLink) -> String, dbc: &st
     let mut link = CanLink::open(&CanEndpoint::parse(link_str).unwrap(), 1_000_000)
         .await
         .unwrap();
-    let dir = scratch(if link_str.contains("pty") { "peer-pty" } else { "peer-tcp" });
+    let dir = scratch(if link_str.contains("pty") {
+        "peer-pty"
+    } else {
+        "peer-tcp"
+    });
     let log_path = dir.join("ours.log");
     let mut log = CandumpWriter::create(&log_path, link.iface()).unwrap();
     let child = Command::new(python())

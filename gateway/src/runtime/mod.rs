@@ -128,7 +128,9 @@ pub fn build_loop(
     dt_s: f64,
 ) -> Result<Box<dyn plants::plant::Controller>, crate::gains::GainsError> {
     if let Some(smc) = &gains.smc {
-        return Ok(Box::new(smc_loop::SmcFtcLoop::new(gains, smc, dm, spec, dt_s)?));
+        return Ok(Box::new(smc_loop::SmcFtcLoop::new(
+            gains, smc, dm, spec, dt_s,
+        )?));
     }
     let nonlinear = gains.observer.Ng.is_some()
         || gains.controller.sliding.is_some()
