@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 /// The repository root.
-pub fn repo_root() -> PathBuf {
+pub(crate) fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
         .parent()
         .expect("gateway/ has a parent")
@@ -15,7 +15,7 @@ pub fn repo_root() -> PathBuf {
 
 /// `$FTC_PYTHON` or `<repo>/.venv/bin/python`; panics (the test fails) when missing — peer
 /// tests are required, never skipped.
-pub fn python() -> PathBuf {
+pub(crate) fn python() -> PathBuf {
     let p = std::env::var_os("FTC_PYTHON")
         .map(PathBuf::from)
         .unwrap_or_else(|| repo_root().join(".venv/bin/python"));
@@ -28,7 +28,7 @@ pub fn python() -> PathBuf {
 }
 
 /// A fresh scratch directory.
-pub fn scratch(name: &str) -> PathBuf {
+pub(crate) fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("ftc-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("create scratch dir");
@@ -36,7 +36,7 @@ pub fn scratch(name: &str) -> PathBuf {
 }
 
 /// Run `scripts/peers/<script>` with `args`; panics with its output on failure.
-pub fn run_peer(script: &str, args: &[&Path]) {
+pub(crate) fn run_peer(script: &str, args: &[&Path]) {
     let script = repo_root().join("scripts/peers").join(script);
     let out = Command::new(python())
         .arg(&script)
@@ -56,6 +56,6 @@ pub fn run_peer(script: &str, args: &[&Path]) {
 }
 
 /// |a − b| / max(|a|, |b|, 1e-12).
-pub fn rel(a: f64, b: f64) -> f64 {
+pub(crate) fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / a.abs().max(b.abs()).max(1e-12)
 }
