@@ -401,6 +401,25 @@ pub enum GainsError {
 }
 
 impl Gains {
+    /// Refuse gains made for another plant: the design model's fingerprint must be the
+    /// one recorded in the provenance.
+    pub fn check_plant(
+        &self,
+        dm: &plants::design::DesignModel,
+        spec: &plants::spec::PlantSpec,
+    ) -> Result<(), GainsError> {
+        let here = dm.fingerprint();
+        if self.provenance.plant_fingerprint != here {
+            return Err(GainsError::WrongPlant {
+                gains_plant: self.provenance.plant.clone(),
+                gains: self.provenance.plant_fingerprint.clone(),
+                plant: spec.name.clone(),
+                here,
+            });
+        }
+        Ok(())
+    }
+
     /// Read a gains file (`.json` as JSON, anything else as TOML).
     pub fn load(path: &Path) -> Result<Gains, GainsError> {
         let text = std::fs::read_to_string(path).map_err(|e| GainsError::Io {

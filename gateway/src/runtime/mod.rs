@@ -71,15 +71,7 @@ pub fn build_plant_loop(
         return build_loop(gains, dm, plant.spec(), dt_s);
     };
     let spec = plant.spec();
-    let here = dm.fingerprint();
-    if gains.provenance.plant_fingerprint != here {
-        return Err(crate::gains::GainsError::WrongPlant {
-            gains_plant: gains.provenance.plant.clone(),
-            gains: gains.provenance.plant_fingerprint.clone(),
-            plant: spec.name.clone(),
-            here,
-        });
-    }
+    gains.check_plant(dm, spec)?;
     pg.validate()?;
     if pg.blades.len() != dm.m() {
         return Err(crate::gains::GainsError::Shape {

@@ -109,15 +109,7 @@ impl NonlinearFtcLoop {
         spec: &PlantSpec,
         dt_s: f64,
     ) -> Result<Self, GainsError> {
-        let here = dm.fingerprint();
-        if gains.provenance.plant_fingerprint != here {
-            return Err(GainsError::WrongPlant {
-                gains_plant: gains.provenance.plant.clone(),
-                gains: gains.provenance.plant_fingerprint.clone(),
-                plant: spec.name.clone(),
-                here,
-            });
-        }
+        gains.check_plant(dm, spec)?;
         let o = &gains.observer;
         let nz = o.N.0.len();
         let (n, m, p, q) = (dm.n(), dm.m(), dm.p(), dm.q());

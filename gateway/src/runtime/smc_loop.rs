@@ -164,15 +164,7 @@ impl SmcFtcLoop {
         spec: &PlantSpec,
         dt_s: f64,
     ) -> Result<Self, GainsError> {
-        let here = dm.fingerprint();
-        if gains.provenance.plant_fingerprint != here {
-            return Err(GainsError::WrongPlant {
-                gains_plant: gains.provenance.plant.clone(),
-                gains: gains.provenance.plant_fingerprint.clone(),
-                plant: spec.name.clone(),
-                here,
-            });
-        }
+        gains.check_plant(dm, spec)?;
         if !(dt_s.is_finite() && dt_s > 0.0) {
             return Err(GainsError::Parse {
                 path: "dt_s".into(),
