@@ -11,16 +11,28 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
+thread_local! {
+    /// Only the test's own thread is counted: the harness's other threads may allocate
+    /// at any time (one CI run saw 4 allocations that no rerun reproduced).
+    static COUNTING: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+fn count() {
+    if COUNTING.with(|c| c.get()) {
+        ALLOCS.fetch_add(1, Ordering::SeqCst);
+    }
+}
+
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, l: Layout) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.alloc(l) }
     }
     unsafe fn dealloc(&self, p: *mut u8, l: Layout) {
         unsafe { System.dealloc(p, l) }
     }
     unsafe fn realloc(&self, p: *mut u8, l: Layout, n: usize) -> *mut u8 {
-        ALLOCS.fetch_add(1, Ordering::SeqCst);
+        count();
         unsafe { System.realloc(p, l, n) }
     }
 }
@@ -51,12 +63,14 @@ fn stepping_does_not_allocate() {
         ctrl.step(now, &y, &mut u);
         sim.advance(&u);
         let before = ALLOCS.load(Ordering::SeqCst);
+        COUNTING.with(|c| c.set(true));
         for _ in 1..steps {
             let now = sim.now();
             sim.measure();
             ctrl.step(now, sim.measurement(), &mut u);
             sim.advance(&u);
         }
+        COUNTING.with(|c| c.set(false));
         let after = ALLOCS.load(Ordering::SeqCst);
         assert_eq!(
             after - before,
