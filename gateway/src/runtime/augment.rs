@@ -100,18 +100,7 @@ impl AugmentLoop {
             });
         }
         let ls = &gains.loop_settings;
-        let filter_a = match ls.output_filter_hz {
-            Some(hz) if hz.is_finite() && hz > 0.0 => {
-                Some((-std::f64::consts::TAU * hz * dt_s).exp())
-            }
-            Some(hz) => {
-                return Err(GainsError::Parse {
-                    path: "loop.output_filter_hz".into(),
-                    message: format!("must be positive, got {hz}"),
-                })
-            }
-            None => None,
-        };
+        let filter_a = super::output_filter_coefficient(ls.output_filter_hz, dt_s)?;
         let g = if Ng.is_some() {
             dm.nonlinearity.as_ref().map(|l| l.function.clone())
         } else {

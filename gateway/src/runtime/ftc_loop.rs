@@ -243,16 +243,13 @@ impl Controller for FtcLoop {
         if !self.fault_rows.is_empty() {
             self.u.gemv(1.0, &self.Kf, &self.fhat, 1.0);
         }
-        u_plant.fill(0.0);
-        for ((&i, ud), u0) in self
-            .input_map
-            .iter()
-            .zip(self.u.iter())
-            .zip(&self.input_offset)
-        {
-            u_plant[i] = u0 + ud;
-        }
-        self.limits.apply(u_plant);
+        super::write_plant_input(
+            &self.input_map,
+            &self.input_offset,
+            self.u.as_slice(),
+            &self.limits,
+            u_plant,
+        );
         for (k, &i) in self.input_map.iter().enumerate() {
             self.du[k] = u_plant[i] - self.input_offset[k] - self.u[k];
         }

@@ -15,6 +15,40 @@ pub mod smc_loop;
 pub use augment::AugmentLoop;
 pub use ftc_loop::FtcLoop;
 
+/// The coefficient `a` of the book's first-order output filter `y_f ← a·y_f + (1 − a)·y`
+/// (exact discretisation of a `hz` low-pass at period `dt_s`), or `None` without a filter.
+pub(crate) fn output_filter_coefficient(
+    hz: Option<f64>,
+    dt_s: f64,
+) -> Result<Option<f64>, crate::gains::GainsError> {
+    match hz {
+        Some(hz) if hz.is_finite() && hz > 0.0 => {
+            Ok(Some((-std::f64::consts::TAU * hz * dt_s).exp()))
+        }
+        Some(hz) => Err(crate::gains::GainsError::Parse {
+            path: "loop.output_filter_hz".into(),
+            message: format!("must be positive, got {hz}"),
+        }),
+        None => Ok(None),
+    }
+}
+
+/// Map a command in design coordinates onto the plant's inputs (`u_plant[input_map[k]] =
+/// input_offset[k] + u[k]`, the rest zero) and enforce the plant's limits.
+pub(crate) fn write_plant_input(
+    input_map: &[usize],
+    input_offset: &[f64],
+    u: &[f64],
+    limits: &InputLimits,
+    u_plant: &mut [f64],
+) {
+    u_plant.fill(0.0);
+    for ((&i, ud), u0) in input_map.iter().zip(u).zip(input_offset) {
+        u_plant[i] = u0 + ud;
+    }
+    limits.apply(u_plant);
+}
+
 /// The plant's input limits, enforced on every command a loop sends (safety: a gateway
 /// never asks an actuator for more than its spec allows, whatever the law computes).
 ///

@@ -149,18 +149,7 @@ impl NonlinearFtcLoop {
             });
         }
         let ls = &gains.loop_settings;
-        let filter_a = match ls.output_filter_hz {
-            Some(hz) if hz.is_finite() && hz > 0.0 => {
-                Some((-std::f64::consts::TAU * hz * dt_s).exp())
-            }
-            Some(hz) => {
-                return Err(GainsError::Parse {
-                    path: "loop.output_filter_hz".into(),
-                    message: format!("must be positive, got {hz}"),
-                })
-            }
-            None => None,
-        };
+        let filter_a = super::output_filter_coefficient(ls.output_filter_hz, dt_s)?;
         let g = if Ng.is_some() {
             dm.nonlinearity.as_ref().map(|l| l.function.clone())
         } else {
@@ -357,16 +346,13 @@ impl Controller for NonlinearFtcLoop {
         // Report the estimates of the period start.
         self.xhat.copy_from(&self.xhat0);
         self.fhat.copy_from(&self.fhat0);
-        u_plant.fill(0.0);
-        for ((&i, ud), u0) in self
-            .input_map
-            .iter()
-            .zip(self.u_out.iter())
-            .zip(&self.input_offset)
-        {
-            u_plant[i] = u0 + ud;
-        }
-        self.limits.apply(u_plant);
+        super::write_plant_input(
+            &self.input_map,
+            &self.input_offset,
+            self.u_out.as_slice(),
+            &self.limits,
+            u_plant,
+        );
     }
 
     fn signal_names(&self) -> Vec<String> {

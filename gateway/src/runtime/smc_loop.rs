@@ -382,16 +382,13 @@ impl Controller for SmcFtcLoop {
         self.Gam_n.apply(&self.delta, &mut self.xi_next, true);
         std::mem::swap(&mut self.xi, &mut self.xi_next);
         self.eta += self.dt_s * self.sigma * sn;
-        u_plant.fill(0.0);
-        for ((&i, ud), u0) in self
-            .input_map
-            .iter()
-            .zip(self.u_out.iter())
-            .zip(&self.input_offset)
-        {
-            u_plant[i] = u0 + ud;
-        }
-        self.limits.apply(u_plant);
+        super::write_plant_input(
+            &self.input_map,
+            &self.input_offset,
+            self.u_out.as_slice(),
+            &self.limits,
+            u_plant,
+        );
     }
 
     fn signal_names(&self) -> Vec<String> {
