@@ -322,6 +322,10 @@ pub struct Gains {
     /// `simultaneous-output`); its observer and controller sections mirror it for reading.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub smc: Option<crate::runtime::smc_loop::SmcLoopGains>,
+    /// The chapter 7 adaptive-decoupling loop (strategy `adaptive-decoupling`); its
+    /// observer and controller sections mirror it for reading.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub adaptive: Option<crate::runtime::adaptive_loop::AdaptiveLoopGains>,
 }
 
 /// Errors loading or checking gains.

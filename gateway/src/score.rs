@@ -2,7 +2,8 @@
 //!
 //! - **setpoint tracking**: for every plant output with a setpoint in its spec (the wind
 //!   turbine's rated generator speed and power, the helicopter's level attitude), the RMSE
-//!   of the *true* output against it;
+//!   of the *true* output (noise-free, without the output perturbation D₂d of chapter 7)
+//!   against it;
 //! - **pitch tracking** (plants whose design model is a bank of second-order actuators and
 //!   that have a baseline controller, i.e. the wind turbine): per blade, the RMSE of the
 //!   true pitch angle against the response the *healthy* actuator would give to the
@@ -72,6 +73,10 @@ pub struct Tracker {
     settle_s: f64,
     windows: Vec<(f64, f64)>,
     setpoints: Vec<(usize, f64)>,
+    /// Per setpoint, the output-perturbation row D₂[k, :] (chapter 7's sensor
+    /// perturbation), subtracted before scoring: a setpoint asks for the physical output,
+    /// not for what a perturbed sensor shows. Empty when the plant has no D₂.
+    output_perturbation: Vec<Vec<f64>>,
     blades: Vec<Blade>,
     acc: Vec<Acc>,
     window_steps: u64,
@@ -128,6 +133,17 @@ impl Tracker {
                 acc.push(Acc::new(format!("{label}_pitch_rad")));
             }
         }
+        let output_perturbation = setpoints
+            .iter()
+            .map(|&(i, _)| {
+                dm.output_map
+                    .iter()
+                    .position(|&o| o == i)
+                    .filter(|_| dm.l() == spec.disturbances.len())
+                    .map(|k| dm.D2.row(k).iter().copied().collect())
+                    .unwrap_or_default()
+            })
+            .collect();
         let duration = scenario.duration.as_secs_f64();
         let mut windows: Vec<(f64, f64)> = scenario
             .faults
@@ -140,6 +156,7 @@ impl Tracker {
             settle_s: scenario.settle_s,
             windows,
             setpoints,
+            output_perturbation,
             blades,
             acc,
             window_steps: 0,
@@ -160,8 +177,10 @@ impl Tracker {
         let x = sim.state();
         let cmd = sim.commanded_input();
         let mut k = 0;
-        for &(i, sp) in &self.setpoints {
-            self.acc[k].add(y[i] - sp, after, inside);
+        let d = sim.disturbance();
+        for (&(i, sp), row) in self.setpoints.iter().zip(&self.output_perturbation) {
+            let pert: f64 = row.iter().zip(d).map(|(a, b)| a * b).sum();
+            self.acc[k].add(y[i] - pert - sp, after, inside);
             k += 1;
         }
         for b in &mut self.blades {

@@ -270,6 +270,11 @@ impl Simulator {
         &self.y
     }
 
+    /// The current disturbance values (one per plant disturbance).
+    pub fn disturbance(&self) -> &[f64] {
+        &self.d
+    }
+
     /// The last noise-free, fault-free measurement.
     pub fn true_output(&self) -> &[f64] {
         &self.y_true

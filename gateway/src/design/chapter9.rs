@@ -448,6 +448,7 @@ pub(super) fn design(ctx: &mut Ctx<'_>) -> Result<Design, DesignError> {
         },
         pitch: None,
         smc: None,
+        adaptive: None,
     };
     let report = DesignReport {
         strategy: strategy.name().into(),

@@ -252,7 +252,11 @@ pub fn invariant_zeros(
     let mut out: Vec<Complex<f64>> = Vec::new();
     for z in za {
         // Eigenvalues μ ≈ 0 of the shifted pencil are its infinite zeros.
-        if z.norm() > 1e7 * scale {
+        // Infinite zeros of index k > 1 perturb to |z| ~ scale·ε^{-1/k} (measured: ±5.3e8i
+        // on the chapter 7 aircraft, whose only finite zero is −101.05), and the rank test
+        // below cannot reject them (the Rosenbrock matrix loses rank at s → ∞ exactly when
+        // there are infinite zeros). No physical finite zero is 1e5 times the data's scale.
+        if z.norm() > 1e5 * scale {
             continue;
         }
         let tol = 1e-6 * z.norm().max(1.0);

@@ -2,6 +2,7 @@
 //!
 //! Pure computation (no IO): the `design` command and start-up design call these.
 
+pub mod adaptive;
 pub mod augment;
 mod chapter9;
 pub mod checks;

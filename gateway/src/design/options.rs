@@ -79,6 +79,9 @@ pub struct DesignOptions {
     /// Chapter 6 robust decoupling (`robust-decoupling`, Algorithm 6.1).
     #[serde(default)]
     pub decoupling: super::decoupling::DecouplingOptions,
+    /// Chapter 7 adaptive decoupling (`adaptive-decoupling`).
+    #[serde(default)]
+    pub adaptive: super::adaptive::AdaptiveOptions,
     /// Solver settings.
     #[serde(default)]
     pub solver: SolverOptions,

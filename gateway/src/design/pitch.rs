@@ -324,6 +324,7 @@ pub(super) fn design(ctx: &mut Ctx<'_>, t0: std::time::Instant) -> Result<Design
         loop_settings: Default::default(),
         pitch: Some(g),
         smc: None,
+        adaptive: None,
     };
     let report = DesignReport {
         strategy: ctx.strategy.name().into(),

@@ -1376,6 +1376,7 @@ pub(super) fn design(ctx: &mut Ctx<'_>, feedback: Feedback) -> Result<Design, De
         loop_settings: Default::default(),
         pitch: None,
         smc: Some(smc),
+        adaptive: None,
     };
     let report = DesignReport {
         strategy: ctx.strategy.name().into(),

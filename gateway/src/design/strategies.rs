@@ -61,6 +61,9 @@ pub enum Strategy {
     SimultaneousOutput,
     /// Chapter 6: robust decoupling, two phases iterated by Algorithm 6.1.
     RobustDecoupling,
+    /// Chapter 7: adaptive sliding-mode ASUIO on the descriptor form + adaptive
+    /// backstepping FTC.
+    AdaptiveDecoupling,
 }
 
 impl Strategy {
@@ -75,6 +78,7 @@ impl Strategy {
         "simultaneous-state",
         "simultaneous-output",
         "robust-decoupling",
+        "adaptive-decoupling",
     ];
 
     /// Parse a name.
@@ -89,6 +93,7 @@ impl Strategy {
             "simultaneous-state" => Strategy::SimultaneousState,
             "simultaneous-output" => Strategy::SimultaneousOutput,
             "robust-decoupling" => Strategy::RobustDecoupling,
+            "adaptive-decoupling" => Strategy::AdaptiveDecoupling,
             _ => return None,
         })
     }
@@ -105,6 +110,7 @@ impl Strategy {
             Strategy::SimultaneousState => "simultaneous-state",
             Strategy::SimultaneousOutput => "simultaneous-output",
             Strategy::RobustDecoupling => "robust-decoupling",
+            Strategy::AdaptiveDecoupling => "adaptive-decoupling",
         }
     }
 }
@@ -500,16 +506,16 @@ impl Ctx<'_> {
     }
 }
 
-struct Controller {
-    K: DMatrix<f64>,
+pub(super) struct Controller {
+    pub(super) K: DMatrix<f64>,
     P: DMatrix<f64>,
-    gamma_optimal: f64,
-    gamma: f64,
+    pub(super) gamma_optimal: f64,
+    pub(super) gamma: f64,
     Dw: DMatrix<f64>,
 }
 
 /// (2.27): min γ, then regularised at γ = (1 + slack)γ* maximising λ_min(P).
-fn design_controller(
+pub(super) fn design_controller(
     ctx: &mut Ctx<'_>,
     step: &str,
     Dw: DMatrix<f64>,
@@ -838,6 +844,11 @@ pub fn design_with(
     if strategy == Strategy::PitchFtc {
         return super::pitch::design(&mut ctx, t0);
     }
+    if strategy == Strategy::AdaptiveDecoupling {
+        let mut d = super::adaptive::design(&mut ctx)?;
+        d.report.design_time_s = t0.elapsed().as_secs_f64();
+        return Ok(d);
+    }
     let n = dm.n();
     let Cx = opts.cx(n)?;
     let mut gamma = BTreeMap::new();
@@ -1140,6 +1151,7 @@ pub fn design_with(
         }
         Strategy::Simultaneous
         | Strategy::PitchFtc
+        | Strategy::AdaptiveDecoupling
         | Strategy::SimultaneousState
         | Strategy::SimultaneousOutput => unreachable!("dispatched above"),
         Strategy::RobustDecoupling => {
@@ -1417,6 +1429,7 @@ pub fn design_with(
                 Strategy::Iterative => "asuio",
                 Strategy::Simultaneous
                 | Strategy::PitchFtc
+                | Strategy::AdaptiveDecoupling
                 | Strategy::SimultaneousState
                 | Strategy::SimultaneousOutput => "asuio",
                 Strategy::RobustDecoupling => "augmented-luenberger",
@@ -1439,6 +1452,7 @@ pub fn design_with(
         loop_settings: Default::default(),
         pitch: None,
         smc: None,
+        adaptive: None,
     };
     let report = DesignReport {
         strategy: strategy.name().into(),

@@ -5,6 +5,7 @@
 //! No IO and no clock: the loop is driven through [`plants::plant::Controller::step`]
 //! with `now` and the measurement, by the simulator, the emulator link or a test.
 
+pub mod adaptive_loop;
 pub mod augment;
 pub mod ftc_loop;
 pub mod nonlinear_loop;
@@ -14,6 +15,49 @@ pub mod smc_loop;
 
 pub use augment::AugmentLoop;
 pub use ftc_loop::FtcLoop;
+
+/// A row-major dense matrix with a fused y += A x.
+#[derive(Clone, Debug)]
+pub(crate) struct Flat {
+    pub(crate) rows: usize,
+    pub(crate) cols: usize,
+    pub(crate) a: Vec<f64>,
+}
+
+impl Flat {
+    pub(crate) fn from_rows(
+        r: &crate::gains::Rows,
+        key: &str,
+        rows: usize,
+        cols: usize,
+    ) -> Result<Flat, crate::gains::GainsError> {
+        let m = r.to_matrix(key, rows, cols)?;
+        let mut a = Vec::with_capacity(rows * cols);
+        for i in 0..rows {
+            for j in 0..cols {
+                a.push(m[(i, j)]);
+            }
+        }
+        Ok(Flat { rows, cols, a })
+    }
+
+    /// out = A x (overwrite) or out += A x.
+    #[inline(always)]
+    pub(crate) fn apply(&self, x: &[f64], out: &mut [f64], accumulate: bool) {
+        for (i, o) in out.iter_mut().enumerate().take(self.rows) {
+            let row = &self.a[i * self.cols..(i + 1) * self.cols];
+            let mut s = 0.0;
+            for (v, w) in row.iter().zip(x) {
+                s += v * w;
+            }
+            if accumulate {
+                *o += s
+            } else {
+                *o = s
+            }
+        }
+    }
+}
 
 /// The coefficient `a` of the book's first-order output filter `y_f ← a·y_f + (1 − a)·y`
 /// (exact discretisation of a `hz` low-pass at period `dt_s`), or `None` without a filter.
@@ -153,6 +197,11 @@ pub fn build_loop(
     spec: &plants::spec::PlantSpec,
     dt_s: f64,
 ) -> Result<Box<dyn plants::plant::Controller>, crate::gains::GainsError> {
+    if let Some(a) = &gains.adaptive {
+        return Ok(Box::new(adaptive_loop::AdaptiveFtcLoop::new(
+            gains, a, dm, spec, dt_s,
+        )?));
+    }
     if let Some(smc) = &gains.smc {
         return Ok(Box::new(smc_loop::SmcFtcLoop::new(
             gains, smc, dm, spec, dt_s,

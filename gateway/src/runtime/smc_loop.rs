@@ -18,6 +18,7 @@
 //! does not allocate.
 #![allow(non_snake_case)]
 
+use super::Flat;
 use crate::gains::{Gains, GainsError, Rows};
 use plants::design::DesignModel;
 use plants::plant::Controller;
@@ -61,44 +62,6 @@ pub struct SmcLoopGains {
     pub sigma: f64,
     /// Smoothing width θ₀ of s/(‖s‖ + θ₀) (0: discontinuous).
     pub theta0: f64,
-}
-
-/// A row-major dense matrix with a fused y += A x.
-#[derive(Clone, Debug)]
-struct Flat {
-    rows: usize,
-    cols: usize,
-    a: Vec<f64>,
-}
-
-impl Flat {
-    fn from_rows(r: &Rows, key: &str, rows: usize, cols: usize) -> Result<Flat, GainsError> {
-        let m = r.to_matrix(key, rows, cols)?;
-        let mut a = Vec::with_capacity(rows * cols);
-        for i in 0..rows {
-            for j in 0..cols {
-                a.push(m[(i, j)]);
-            }
-        }
-        Ok(Flat { rows, cols, a })
-    }
-
-    /// out = A x (overwrite) or out += A x.
-    #[inline(always)]
-    fn apply(&self, x: &[f64], out: &mut [f64], accumulate: bool) {
-        for (i, o) in out.iter_mut().enumerate().take(self.rows) {
-            let row = &self.a[i * self.cols..(i + 1) * self.cols];
-            let mut s = 0.0;
-            for (v, w) in row.iter().zip(x) {
-                s += v * w;
-            }
-            if accumulate {
-                *o += s
-            } else {
-                *o = s
-            }
-        }
-    }
 }
 
 /// The chapter 5 loop.

@@ -38,6 +38,7 @@ fn sig(name: &str, unit: &str, description: &str) -> SignalFileSpec {
         max: None,
         noise_std: 0.0,
         default: None,
+        setpoint: None,
     }
 }
 
@@ -336,11 +337,15 @@ pub fn dc_motor_tracking() -> LinearPlant {
         ],
         inputs: vec![sig("armature_voltage_v", "V", "armature voltage v_a")],
         outputs: vec![
-            sig(
-                "angular_velocity_rad_s",
-                "rad/s",
-                "measured speed (also perturbed by d)",
-            ),
+            SignalFileSpec {
+                // x_d = 1 (Sect. 7.7).
+                setpoint: Some(1.0),
+                ..sig(
+                    "angular_velocity_rad_s",
+                    "rad/s",
+                    "measured speed (also perturbed by d), tracking x_d = 1",
+                )
+            },
             sig("armature_current_a", "A", "measured current"),
         ],
         disturbances: vec![sig("d", "", "perturbation d (state and output)")],

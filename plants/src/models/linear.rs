@@ -75,6 +75,10 @@ pub struct SignalFileSpec {
     /// Default signal (disturbances).
     #[serde(default)]
     pub default: Option<ShapeSpec>,
+    /// Tracking setpoint (outputs): scored as tracking RMSE and used as the reference of
+    /// tracking designs (chapter 7's x_d).
+    #[serde(default)]
+    pub setpoint: Option<f64>,
 }
 
 /// A fault channel in a plant file.
@@ -320,7 +324,7 @@ impl LinearPlantFile {
                     max: s.max,
                     noise_std: s.noise_std,
                     default: s.default.clone(),
-                    setpoint: None,
+                    setpoint: s.setpoint,
                 });
             }
             Ok(out)
