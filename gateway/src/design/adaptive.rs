@@ -35,7 +35,9 @@
 //!    (A, [F D₁], C, [0 D₂]) (output injection N = TĀ − L̄C̄ does not move them). A strip
 //!    with b at or left of the slowest invariant zero is therefore infeasible: for the DC
 //!    motor (zero −2.3189) b = −2.30 solves and b = −2.33 does not (cvxpy + Clarabel
-//!    agree). The design refuses such a strip with exact matching and names the zero.
+//!    agree). Likewise the zeros are modes of the certified motion, so the strip must
+//!    contain them: on the lateral aircraft (zero −101.05) (−200, −2) solves and (−30, −2)
+//!    does not. The design refuses such a strip with exact matching and names the zero.
 //! 3. *Scale and objective.* (7.43) and (7.15) are homogeneous in (P, M, Q), so ξ alone
 //!    fixes nothing; the design adds P ⪰ I and minimises ‖M‖₂ (‖Y‖ ≤ ‖M‖/λ_min(P) ≤ ‖M‖),
 //!    the smallest free matrix that meets the decay and the strip.
@@ -287,30 +289,6 @@ pub fn descriptor(dm: &DesignModel) -> Result<(Descriptor, Vec<String>), String>
             nf + nd
         ));
     }
-    let FD = hstack(&[F, D1]);
-    let ZD = hstack(&[&DMatrix::zeros(p, nf), D2]);
-    let zeros = match checks::invariant_zeros(A, &FD, C, &ZD) {
-        Zeros::Degenerate {
-            normal_rank,
-            needed,
-        } => {
-            return Err(format!(
-                "Assumption 7.1 fails: [sI − A, −F, −D₁; C, 0, D₂] has normal rank {normal_rank} < n + l + q = {needed}"
-            ))
-        }
-        Zeros::Finite(z) => z,
-    };
-    let unstable: Vec<_> = zeros.iter().copied().filter(|z| z.re >= 0.0).collect();
-    if !unstable.is_empty() {
-        return Err(format!(
-            "Assumption 7.1 fails: invariant zeros of (A, [F D₁], C, [0 D₂]) in the closed right half-plane: {}",
-            fmt_complex(&unstable)
-        ));
-    }
-    notes.push(format!(
-        "Assumption 7.1: (A, B) controllable; invariant zeros of (A, [F D₁], C, [0 D₂]): {{{}}}",
-        fmt_complex(&zeros)
-    ));
     let r = rank(D2);
     let d = if r == nd {
         // Special case, Assumption 7.3.
@@ -395,6 +373,32 @@ pub fn descriptor(dm: &DesignModel) -> Result<(Descriptor, Vec<String>), String>
             general: true,
         }
     };
+    // Zeros after the rank conditions: where those fail the pencil is degenerate and its
+    // perturbed infinite zeros would be reported as huge finite ones.
+    let FD = hstack(&[F, D1]);
+    let ZD = hstack(&[&DMatrix::zeros(p, nf), D2]);
+    let zeros = match checks::invariant_zeros(A, &FD, C, &ZD) {
+        Zeros::Degenerate {
+            normal_rank,
+            needed,
+        } => {
+            return Err(format!(
+                "Assumption 7.1 fails: [sI − A, −F, −D₁; C, 0, D₂] has normal rank {normal_rank} < n + l + q = {needed}"
+            ))
+        }
+        Zeros::Finite(z) => z,
+    };
+    let unstable: Vec<_> = zeros.iter().copied().filter(|z| z.re >= 0.0).collect();
+    if !unstable.is_empty() {
+        return Err(format!(
+            "Assumption 7.1 fails: invariant zeros of (A, [F D₁], C, [0 D₂]) in the closed right half-plane: {}",
+            fmt_complex(&unstable)
+        ));
+    }
+    notes.push(format!(
+        "Assumption 7.1: (A, B) controllable; invariant zeros of (A, [F D₁], C, [0 D₂]): {{{}}}",
+        fmt_complex(&zeros)
+    ));
     // (7.48)–(7.50) on the descriptor model (the special case's rank [E; C̄] = n + q is
     // Assumption 7.3 again).
     let nz = d.nz();
@@ -717,7 +721,7 @@ pub fn strict_feedback(
     let (n, m) = (A.nrows(), B.ncols());
     if m == 0 || n % m != 0 {
         return Err(format!(
-            "the backstepping FTC (7.55) needs blocks of m = {m} states with invertible B_i, but n = {n} is not a multiple of m"
+            "the backstepping FTC needs the strict-feedback form (7.55): blocks of m = {m} states with invertible B_i, but n = {n} is not a multiple of m"
         ));
     }
     let r = n / m;
@@ -872,6 +876,17 @@ pub(super) fn design(ctx: &mut Ctx<'_>) -> Result<Design, DesignError> {
         Zeros::Finite(z) => z,
         Zeros::Degenerate { .. } => vec![],
     };
+    if let (Some((a, _)), None) = (strip, ao.beta) {
+        if let Some(z) = zeros.iter().find(|z| z.re <= a) {
+            return Err(ctx.unsupported(format!(
+                "observer_region.min_real = {a} is at or right of the invariant zero {} of (A, [F D₁], C, [0 D₂]): \
+                 with exact matching the zeros are modes of the certified error motion, so the strip must contain them; \
+                 choose min_real < {:.4}, or relax the matching with adaptive.beta",
+                fmt_complex(&[*z]),
+                zeros.iter().map(|z| z.re).fold(f64::INFINITY, f64::min)
+            )));
+        }
+    }
     if let (Some((_, b)), None) = (strip, ao.beta) {
         if let Some(z) = zeros.iter().find(|z| z.re >= b) {
             return Err(ctx.unsupported(format!(
@@ -1248,6 +1263,9 @@ mod tests {
         assert!((bs.S[1].0[0][0] - 0.005).abs() < 1e-12);
         let ac = builtin("lateral-aircraft").unwrap().design_model();
         let e = strict_feedback(&ac.A, &ac.B, &ac.F, &ac.D).unwrap_err();
-        assert!(e.contains("multiple of m"), "{e}");
+        assert!(
+            e.contains("multiple of m") && e.contains("strict-feedback"),
+            "{e}"
+        );
     }
 }

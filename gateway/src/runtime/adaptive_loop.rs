@@ -10,8 +10,17 @@
 //! T·σ‖·‖ and v_eq by its exact first-order step. The switching term is therefore sampled
 //! at the loop rate: its chattering in e is about T·‖W‖·ρ_v per period (at 10 kHz on the DC
 //! motor ≈ 1e-3), and the equivalent injection filter removes it from f̂. The book does not
-//! give its step (digest §11). Every buffer is allocated in `new`; a step does not
-//! allocate.
+//! give its step (digest §11).
+//!
+//! **Adaptation dead zone (a departure, for sampled use).** Sampled, the unit-vector
+//! injection moves e_y by about T·‖C̄W‖·ρ_v per period, so ‖e_y‖ cannot settle below that
+//! band, and the book's dρ̂/dt = σ₀‖e_y‖ then grows ρ̂ without bound — which widens the
+//! band further. Measured on the lateral aircraft at 10 kHz: ρ̂ went 190 → 1250 in 5 s and
+//! f̂ drifted by 7 while the states stayed estimated. ρ̂ therefore adapts only while
+//! ‖e_y‖ > T·‖C̄W‖₂·ρ_v (the error is outside what one switching step can reach). In
+//! continuous time (T → 0) this is the book's law.
+//!
+//! Every buffer is allocated in `new`; a step does not allocate.
 #![allow(non_snake_case)]
 
 use super::Flat;
@@ -359,6 +368,8 @@ pub struct AdaptiveFtcLoop {
     epsilon: f64,
     theta: f64,
     a_veq: f64,
+    /// T·‖C̄W‖₂: the dead zone is ‖e_y‖ ≤ reach·ρ_v.
+    reach: f64,
     n: usize,
     nf: usize,
     output_map: Vec<usize>,
@@ -435,6 +446,7 @@ impl AdaptiveFtcLoop {
             });
         }
         let N = g.N.to_matrix("adaptive.N", nz, nz)?;
+        let Cbar = g.Cbar.to_matrix("adaptive.Cbar", p, nz)?;
         let J = g.J.to_matrix("adaptive.J", nz, m)?;
         let L = g.L.to_matrix("adaptive.L", nz, p)?;
         let W = g.W.to_matrix("adaptive.W", nz, p)?;
@@ -528,6 +540,7 @@ impl AdaptiveFtcLoop {
             epsilon: g.epsilon,
             theta: g.theta,
             a_veq: (-dt_s / g.tau).exp(),
+            reach: dt_s * (&Cbar * &W).singular_values().max(),
             n,
             nf,
             output_map: dm.output_map.clone(),
@@ -617,7 +630,9 @@ impl AdaptiveFtcLoop {
         self.Gam_y.apply(&self.ybar, &mut self.z_next, true);
         self.Gam_v.apply(&self.v, &mut self.z_next, true);
         std::mem::swap(&mut self.z, &mut self.z_next);
-        self.rho += self.dt_s * self.sigma0 * self.ey_norm;
+        if self.ey_norm > self.reach * (self.rho + self.epsilon) {
+            self.rho += self.dt_s * self.sigma0 * self.ey_norm;
+        }
         let a = self.a_veq;
         for (q, v) in self.veq.iter_mut().zip(&self.v) {
             *q = a * *q + (1.0 - a) * v;
