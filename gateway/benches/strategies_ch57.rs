@@ -9,7 +9,9 @@
 //! states meet Assumptions 5.1–5.5 and have a stable sliding motion for Y = 0.
 //! Part 2 (criterion): one `Controller::step` of the sliding-mode ASUIO loop at the
 //! DC-motor (reduced and full order) and aircraft sizes, and of the chapter 6 loop (the
-//! FtcLoop with the augmented Luenberger observer) at the aircraft size.
+//! FtcLoop with the augmented Luenberger observer) at the aircraft size, and of the chapter 7
+//! loop (adaptive sliding-mode ASUIO + backstepping on the DC motor, + state feedback on the
+//! lateral aircraft).
 //! Results: docs/bench-strategies.md.
 #![allow(non_snake_case)]
 
@@ -57,6 +59,27 @@ fn random_ch5_plant(n: usize, p: usize, seed: u64) -> DesignModel {
     }
 }
 
+/// A seeded random plant for chapter 7 (Assumptions 7.1–7.5 hold; special case rank D₂ = q
+/// = 2 with p = 3 + n/4 outputs, m = n/3 inputs, F = first column of B): the first seed
+/// whose design the checks accept.
+fn random_ch7_plant(n: usize, seed: u64) -> DesignModel {
+    let mut rng = SeededRng::new(seed);
+    loop {
+        let (m, nd, p) = ((n / 3).max(1), 2, 3 + n / 4);
+        let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.5;
+        let B = rng.normal_matrix(n, m);
+        let C = rng.normal_matrix(p, n);
+        let mut dm = DesignModel::linear(A, B.clone(), C);
+        dm.D = rng.normal_matrix(n, nd) * 0.5;
+        dm.D2 = rng.normal_matrix(p, nd);
+        dm.F = B.columns(0, 1).into_owned();
+        dm.fault_names = vec!["fa".into()];
+        if ftc_gateway::design::adaptive::descriptor(&dm).is_ok() {
+            return dm;
+        }
+    }
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
     v[v.len() / 2]
@@ -96,6 +119,20 @@ fn design_table() {
         builtin("aircraft").unwrap().design_model(),
         Strategy::RobustDecoupling,
     ));
+    for plant in ["dc-motor-tracking", "lateral-aircraft"] {
+        cases.push((
+            plant.into(),
+            builtin(plant).unwrap().design_model(),
+            Strategy::AdaptiveDecoupling,
+        ));
+    }
+    for n in [4usize, 8, 16, 24] {
+        cases.push((
+            format!("random-{n}"),
+            random_ch7_plant(n, 1700 + n as u64),
+            Strategy::AdaptiveDecoupling,
+        ));
+    }
     for n in [4usize, 8, 16, 24] {
         cases.push((
             format!("random-{n}"),
@@ -197,6 +234,8 @@ fn step_cost(c: &mut Criterion) {
         ("dc-motor", Strategy::SimultaneousOutput),
         ("aircraft", Strategy::SimultaneousOutput),
         ("aircraft", Strategy::RobustDecoupling),
+        ("dc-motor-tracking", Strategy::AdaptiveDecoupling),
+        ("lateral-aircraft", Strategy::AdaptiveDecoupling),
     ] {
         let p = builtin(plant).unwrap();
         let dm = p.design_model();
@@ -217,6 +256,7 @@ fn step_cost(c: &mut Criterion) {
             .smc
             .as_ref()
             .map(|g| g.M.0.len())
+            .or(d.gains.adaptive.as_ref().map(|g| g.N.0.len()))
             .unwrap_or(d.gains.observer.N.0.len());
         c.bench_function(&format!("step {plant} {s} (n_z = {nz})"), |b| {
             b.iter(|| {

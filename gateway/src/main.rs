@@ -38,9 +38,10 @@ enum Command {
         /// Built-in plant name (see `plants`) or a plant file.
         #[arg(long)]
         plant: String,
-        /// Strategy: nominal, separated, sequential, iterative, simultaneous (ch. 9, helicopter),
-        /// pitch-ftc (ch. 8, wind turbine), and the chapter 5–7 strategies (an unknown name
-        /// lists every one).
+        /// Strategy: nominal, separated, sequential, iterative (chs. 3–4), simultaneous-state,
+        /// simultaneous-output (ch. 5), robust-decoupling (ch. 6), adaptive-decoupling (ch. 7),
+        /// pitch-ftc (ch. 8, wind turbine), simultaneous (ch. 9, helicopter); an unknown name
+        /// lists every one.
         #[arg(long)]
         strategy: String,
         /// Design options (TOML).
@@ -98,8 +99,8 @@ enum Command {
         /// Record every n-th control period (overrides the scenario's record_every).
         #[arg(long)]
         record_every: Option<u32>,
-        /// Design this FE/FTC strategy for the scenario's plant at start-up and run it
-        /// (nominal, separated, sequential, iterative).
+        /// Design this FE/FTC strategy for the scenario's plant at start-up and run it (any
+        /// `design` strategy; see `design --help`).
         #[arg(long)]
         strategy: Option<String>,
         /// Run the FE/FTC loop from a gains file written by `design`.

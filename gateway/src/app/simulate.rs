@@ -72,6 +72,9 @@ pub struct SimulateReport {
     /// Parameter-estimation RMSE after `settle_s`, per estimated plant parameter (the
     /// pitch FTC's per-blade ω_n and ζ); empty when the loop estimates none.
     pub param_rmse: BTreeMap<String, f64>,
+    /// Perturbation-estimation RMSE after `settle_s`, per plant disturbance the loop
+    /// estimates (chapter 7's d̂); empty otherwise.
+    pub disturbance_rmse: BTreeMap<String, f64>,
     /// Tracking RMSE after `settle_s`, scored every period on the true plant (see
     /// [`crate::score`]): setpoint outputs and, for actuator-bank plants with a baseline
     /// controller, per-blade pitch against the healthy-actuator response.
@@ -235,9 +238,11 @@ pub fn simulate(opts: &SimulateOptions) -> Result<(SimulateReport, Recording)> {
     let fe_rmse = estimation_rmse(&rec, "estimate:fault:", "fault:", settle_s);
     let state_rmse = estimation_rmse(&rec, "estimate:x:", "x:", settle_s);
     let param_rmse = estimation_rmse(&rec, "estimate:param:", "param:", settle_s);
+    let disturbance_rmse = estimation_rmse(&rec, "estimate:d:", "d:", settle_s);
     let tracking = tracker.report();
     let report = SimulateReport {
         param_rmse,
+        disturbance_rmse,
         tracking_rmse: tracking.after_settle,
         fault_window_tracking_rmse: tracking.fault_windows,
         fault_window_s: tracking.fault_window_s,
@@ -303,6 +308,12 @@ pub fn render(r: &SimulateReport) -> String {
     for (k, v) in &r.fe_rmse {
         out.push_str(&format!(
             "  fault-estimation RMSE {k} (t ≥ {} s): {v:.6}\n",
+            r.settle_s
+        ));
+    }
+    for (k, v) in &r.disturbance_rmse {
+        out.push_str(&format!(
+            "  perturbation-estimation RMSE {k} (t ≥ {} s): {v:.6}\n",
             r.settle_s
         ));
     }
