@@ -35,6 +35,7 @@ fn method_name(m: DirectSolveMethod) -> &'static str {
     match m {
         DirectSolveMethod::Qdldl => "qdldl",
         DirectSolveMethod::Faer => "faer",
+        DirectSolveMethod::Auto => "auto",
     }
 }
 

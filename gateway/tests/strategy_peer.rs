@@ -11,9 +11,13 @@
 //!   along the unbounded direction (measured 1e-4 … 1.4e-2 apart);
 //! - optima below the designs' γ floor (1e-2: observers that can decouple the disturbance
 //!   with unbounded gain, γ* → 0, whose value the design does not use): 5e-4 absolute;
-//! - the regularisation stages (maximise λ_min(V), minimise ‖X‖ at fixed γ): 1e-1. They
-//!   only condition the gains; their optima are flat (measured 1e-3 … 7e-2 apart, t ≈ 1e-2
-//!   against data of order 1e2) and no γ claim rests on their value.
+//! - the regularisation stages (maximise λ_min(V), minimise ‖X‖ at fixed γ): Rust no worse
+//!   than cvxpy by more than 1e-1 (one-sided). They only condition the gains; their optima
+//!   are flat (measured 1e-3 … 7e-2 apart, t ≈ 1e-2 against data of order 1e2) and no γ
+//!   claim rests on their value. On one random-8 step-2 stage cvxpy's own KKT back ends
+//!   disagree by 20 % (max t: 2.401 with QDLDL, 1.968 "optimal" with faer, cap 1.3e5 against
+//!   t ≈ 2), so only a Rust point worse than the peer's is a failure; the design accepts a
+//!   stage only if nalgebra finds its constraints met (`usable_stage` in the design).
 #![allow(non_snake_case)]
 
 mod common;
@@ -43,7 +47,8 @@ fn random_plant(n: usize, seed: u64) -> DesignModel {
 #[test]
 fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
     let dir = common::scratch("strategy-peer");
-    let mut cases: Vec<(String, f64, f64)> = Vec::new();
+    // (name, Rust objective, tolerance, one-sided: Some(maximise) for regularisation stages)
+    let mut cases: Vec<(String, f64, f64, Option<bool>)> = Vec::new();
     let mut files = Vec::new();
     let mut add = |label: String, d: &ftc_gateway::design::Design, max: usize| {
         for (i, sp) in d.problems.iter().enumerate().take(max) {
@@ -59,7 +64,11 @@ fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
             } else {
                 1e-4
             };
-            cases.push((name, sp.objective, class));
+            let one_sided = sp
+                .step
+                .contains("regularised")
+                .then(|| sp.problem.is_maximization());
+            cases.push((name, sp.objective, class, one_sided));
         }
     };
     let plants: Vec<(String, DesignModel)> = vec![
@@ -110,7 +119,7 @@ fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
     let mut checked = 0;
     let mut failures = Vec::new();
     let mut worst: (f64, String) = (0.0, String::new());
-    for (name, rust_obj, tol) in &cases {
+    for (name, rust_obj, tol, one_sided) in &cases {
         let r = &res[name]["CLARABEL"];
         let Some(peer) = r["objective"].as_f64() else {
             panic!("{name}: cvxpy/CLARABEL did not solve it ({})", r["status"]);
@@ -123,7 +132,13 @@ fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
         // Objectives that are ~0 (a γ at its floor of a decoupling observer) compare absolutely.
         let below_floor =
             rust_obj.abs() < 1e-2 && peer.abs() < 1e-2 && (rust_obj - peer).abs() < 5e-4;
-        if !(e < tol || below_floor) {
+        // Regularisation stages: a Rust point better than the peer's is not a failure.
+        let better = match one_sided {
+            Some(true) => *rust_obj >= peer,
+            Some(false) => *rust_obj <= peer,
+            None => false,
+        };
+        if !(e < tol || below_floor || better) {
             failures.push(format!(
                 "{name}: Rust {rust_obj} vs cvxpy {peer} (rel {e:.2e}, tolerance {tol:.0e})"
             ));

@@ -12,7 +12,11 @@
 //! at the midpoints of consecutive crossing frequencies gives a larger γ_lb (quadratic
 //! convergence). An eigenvalue counts as imaginary if |Re λ| ≤ 1e-6·‖H_bal‖_F (balanced H);
 //! a false positive only costs one extra evaluation (the step then stops without progress),
-//! so the threshold is deliberately loose. γ_lb is always an attained value σ_max(G(jω)).
+//! so the threshold is deliberately loose. When the midpoints give no progress, σ_max is
+//! maximised by golden-section search between consecutive candidate crossings and around the
+//! peak before the iteration gives up (for a far-from-normal A the computed crossings can be
+//! off: a random 8-state composite loop stalled 7.6e-5 below its peak). γ_lb is always an
+//! attained value σ_max(G(jω)).
 //!
 //! **Frequency sweep**: σ_max on a logarithmic grid (default 2000 points, 1e-4 … 1e6 rad/s,
 //! plus ω = 0 and ω = ∞), refined by golden-section search in log ω around the best point.
@@ -313,6 +317,22 @@ pub fn hinf_hamiltonian(
         for w in probes {
             consider(w, &mut lower, &mut peak);
         }
+        if lower <= before {
+            // Stalled. When A is far from normal the computed eigenvalues of H near the
+            // axis lose their Hamiltonian symmetry (±λ̄ pairs drift apart by much more than
+            // rounding), so the crossing frequencies, and with them the midpoints, can miss
+            // the peak: maximise σ_max between consecutive candidate crossings and around
+            // the current peak before giving up. Any value found is still an attained
+            // σ_max(G(jω)), so the lower bound stays a lower bound.
+            let mut brackets: Vec<(f64, f64)> = omegas.windows(2).map(|w| (w[0], w[1])).collect();
+            if peak.is_finite() && peak > 0.0 {
+                brackets.push((0.9 * peak, 1.1 * peak));
+            }
+            for (a, b) in brackets {
+                let (w, _) = golden_max(|w| fr.sigma_max(w), a, b);
+                consider(w, &mut lower, &mut peak);
+            }
+        }
         if lower <= before || iterations >= max_iterations {
             return Ok(HamiltonianResult {
                 lower,
@@ -322,6 +342,37 @@ pub fn hinf_hamiltonian(
                 certified: false,
             });
         }
+    }
+}
+
+/// Golden-section search for a maximum of `f` on [a, b]: the best point seen and its value.
+fn golden_max(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64) -> (f64, f64) {
+    let phi = 0.5 * (5f64.sqrt() - 1.0);
+    let mut c = b - phi * (b - a);
+    let mut d = a + phi * (b - a);
+    let (mut fc, mut fd) = (f(c), f(d));
+    for _ in 0..200 {
+        if (b - a) <= 1e-13 * (1.0 + a.abs().max(b.abs())) {
+            break;
+        }
+        if fc > fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - phi * (b - a);
+            fc = f(c);
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + phi * (b - a);
+            fd = f(d);
+        }
+    }
+    if fc > fd {
+        (c, fc)
+    } else {
+        (d, fd)
     }
 }
 
@@ -351,40 +402,16 @@ pub fn hinf_sweep(sys: &StateSpace, opts: &HinfOptions) -> Result<SweepResult, C
         peak_frequency_rad_s: grid[kbest],
     };
     // Golden-section search on log ω over the neighbouring grid interval.
-    let (mut a, mut b) = (
+    let (lw, v) = golden_max(
+        |lw| fr.sigma_max(lw.exp()),
         grid[kbest.saturating_sub(1)].ln(),
         grid[(kbest + 1).min(N - 1)].ln(),
     );
-    let phi = 0.5 * (5f64.sqrt() - 1.0);
-    let f = |lw: f64| fr.sigma_max(lw.exp());
-    let mut c = b - phi * (b - a);
-    let mut d = a + phi * (b - a);
-    let (mut fc, mut fd) = (f(c), f(d));
-    for _ in 0..200 {
-        if (b - a) < 1e-13 {
-            break;
-        }
-        if fc > fd {
-            b = d;
-            d = c;
-            fd = fc;
-            c = b - phi * (b - a);
-            fc = f(c);
-        } else {
-            a = c;
-            c = d;
-            fc = fd;
-            d = a + phi * (b - a);
-            fd = f(d);
-        }
-    }
-    for (lw, v) in [(c, fc), (d, fd)] {
-        if v > best.peak {
-            best = SweepResult {
-                peak: v,
-                peak_frequency_rad_s: lw.exp(),
-            };
-        }
+    if v > best.peak {
+        best = SweepResult {
+            peak: v,
+            peak_frequency_rad_s: lw.exp(),
+        };
     }
     for (w, v) in [
         (0.0, fr.sigma_max(0.0)),

@@ -428,7 +428,15 @@ impl Ctx<'_> {
             Regulariser::MaximiseMinEigenvalue(lyap),
             &self.settings,
         ) {
-            Ok(r) => r,
+            Ok(r) if usable_stage(&r.solution) => r,
+            Ok(r) => {
+                self.notes.push(format!(
+                    "{step}: regularisation stage 1 returned {:?} with a constraint violated (min slack {:.3e}); using the min-γ solution",
+                    r.solution.quality,
+                    r.solution.min_slack()
+                ));
+                return Ok(opt.clone());
+            }
             // The min-γ point itself is a design (the certificate judges it); the
             // regularisation only improves conditioning.
             Err(e @ SolveError::Model { .. }) => return Err(fail(e)),
@@ -466,13 +474,21 @@ impl Ctx<'_> {
             Regulariser::MinimiseNorm(gain),
             &self.settings,
         ) {
-            Ok(r2) => {
+            Ok(r2) if usable_stage(&r2.solution) => {
                 self.record(
                     &format!("{step} (regularised, stage 2)"),
                     &r2.problem,
                     &r2.solution,
                 );
                 Ok(r2.solution)
+            }
+            Ok(r2) => {
+                self.notes.push(format!(
+                    "{step}: regularisation stage 2 returned {:?} with a constraint violated (min slack {:.3e}); using stage 1",
+                    r2.solution.quality,
+                    r2.solution.min_slack()
+                ));
+                Ok(reg.solution)
             }
             // Stage 2 only improves conditioning; stage 1 is already a valid design.
             Err(_) => Ok(reg.solution),
@@ -498,6 +514,24 @@ impl Ctx<'_> {
             dm.B.clone()
         }
     }
+}
+
+/// Largest constraint violation, relative to the constraint's scale (at least 1), accepted
+/// from an `AlmostSolved` regularisation stage (recomputed by nalgebra from the returned
+/// variables, [`crate::lmi::ConstraintReport`]).
+const STAGE_VIOLATION_TOLERANCE: f64 = 1e-6;
+
+/// Whether a regularisation stage may replace the point it started from: `Solved`, or
+/// `AlmostSolved` with every constraint met to [`STAGE_VIOLATION_TOLERANCE`] of its scale.
+/// A stage only improves conditioning, so an inaccurate one is dropped rather than passed
+/// on to the certificate (a random 8-state observer's stage 2 stopped at the iteration
+/// limit as `AlmostSolved` with γ = 0.0118 fixed by an equality violated by 1.9e-3).
+fn usable_stage(sol: &Solution) -> bool {
+    sol.quality == crate::lmi::Quality::Solved
+        || sol
+            .constraints
+            .iter()
+            .all(|c| c.slack >= -STAGE_VIOLATION_TOLERANCE * c.scale.max(1.0))
 }
 
 struct Controller {

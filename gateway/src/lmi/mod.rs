@@ -61,6 +61,6 @@ pub use problem::{ConstraintId, Inequality, IntoLmiMatrix, LmiSense, Problem};
 pub use regularise::{regularise, Regularised, Regulariser, FAMILY_REGULARISATION};
 pub use solve::{
     ConstraintKind, ConstraintReport, DirectSolveMethod, InfeasibilityKind, Quality, Solution,
-    SolveError, SolveInfo, SolverSettings, Suspect,
+    SolveError, SolveInfo, SolverSettings, Suspect, AUTO_FAER_ROWS,
 };
 pub use variable::{MatVar, ScalarVar, Values, VarKind};

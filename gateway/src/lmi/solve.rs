@@ -39,22 +39,41 @@ pub enum DirectSolveMethod {
     Qdldl,
     /// faer's supernodal LDLᵀ (faster from about 12 states on, feasibility.md §2).
     Faer,
+    /// QDLDL below [`AUTO_FAER_ROWS`] conic rows, faer from there on (the default).
+    Auto,
 }
 
+/// Conic rows from which [`DirectSolveMethod::Auto`] picks faer. Measured on the design
+/// LMIs (docs/benchmarks.md): at 8 states (280–800 rows) the two back ends are within noise
+/// of each other, at 16 states (1 000–2 800 rows) faer is 2.5–4× faster (the KKT systems are
+/// dominated by the dense scaling blocks of the PSD cones, where faer's supernodal
+/// factorisation uses BLAS-3 and QDLDL does not).
+pub const AUTO_FAER_ROWS: usize = 800;
+
 impl DirectSolveMethod {
+    /// The concrete back end for a problem with `rows` conic rows.
+    pub fn resolve(self, rows: usize) -> DirectSolveMethod {
+        match self {
+            DirectSolveMethod::Auto if rows >= AUTO_FAER_ROWS => DirectSolveMethod::Faer,
+            DirectSolveMethod::Auto => DirectSolveMethod::Qdldl,
+            m => m,
+        }
+    }
+
     fn as_str(self) -> &'static str {
         match self {
             DirectSolveMethod::Qdldl => "qdldl",
             DirectSolveMethod::Faer => "faer",
+            DirectSolveMethod::Auto => "auto",
         }
     }
 }
 
 /// Solver settings. The defaults are chosen for reproducibility: one solver thread and one
-/// BLAS thread, so iteration counts are identical from run to run. QDLDL is the default: it
-/// is as fast as faer up to ~8 states and far faster in debug builds (tests); choose
-/// [`DirectSolveMethod::Faer`] for large designs (1.6–3× faster from 16 states on in release,
-/// benches/lmi.rs).
+/// BLAS thread, so iteration counts are identical from run to run. The KKT back end defaults
+/// to [`DirectSolveMethod::Auto`]: QDLDL for small problems (as fast as faer up to ~8 states,
+/// and far faster in debug builds), faer from [`AUTO_FAER_ROWS`] conic rows on (2.5–4×
+/// faster from 16 states on in release; cvxpy 1.9 hands Clarabel faer by default).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SolverSettings {
     /// Absolute duality-gap tolerance.
@@ -67,7 +86,7 @@ pub struct SolverSettings {
     pub max_iter: u32,
     /// Time limit in seconds (`None`: no limit).
     pub time_limit_s: Option<f64>,
-    /// KKT back end.
+    /// KKT back end ([`SolveInfo::settings`] records the one actually used).
     pub direct_solve_method: DirectSolveMethod,
     /// Clarabel's `max_threads` (0 lets the solver choose; 1 is reproducible).
     pub max_threads: u32,
@@ -91,7 +110,7 @@ impl Default for SolverSettings {
             tol_feas: 1e-8,
             max_iter: 200,
             time_limit_s: None,
-            direct_solve_method: DirectSolveMethod::Qdldl,
+            direct_solve_method: DirectSolveMethod::Auto,
             max_threads: 1,
             blas_threads: Some(1),
             chordal_decomposition: true,
@@ -187,7 +206,7 @@ pub struct SolveInfo {
     pub coordinates: usize,
     /// Number of conic rows.
     pub rows: usize,
-    /// Settings used.
+    /// Settings used (with `Auto` resolved to the back end that ran).
     pub settings: SolverSettings,
 }
 
@@ -223,6 +242,10 @@ pub struct ConstraintReport {
     pub min_eigenvalue: f64,
     /// `min_eigenvalue − margin`: ≥ 0 means satisfied, ≈ 0 means tight.
     pub slack: f64,
+    /// Magnitude of the constrained quantity at the solution, for judging a slack relative
+    /// to the data: LMIs max |λ(E)|, equalities max |E(x)| over its constant and variable
+    /// parts, scalars max(|e(x)|, |rhs|).
+    pub scale: f64,
 }
 
 /// An accepted solution (status Solved or AlmostSolved).
@@ -571,10 +594,11 @@ impl Problem {
                     };
                     let G = (&G + G.transpose()) * 0.5;
                     let size = G.nrows();
-                    let lam = if G.iter().all(|v| v.is_finite()) {
-                        SymmetricEigen::new(G).eigenvalues.min()
+                    let (lam, scale) = if G.iter().all(|v| v.is_finite()) {
+                        let eig = SymmetricEigen::new(G).eigenvalues;
+                        (eig.min(), eig.amax())
                     } else {
-                        f64::NAN
+                        (f64::NAN, f64::NAN)
                     };
                     ConstraintReport {
                         name: con.name.clone(),
@@ -587,11 +611,14 @@ impl Problem {
                         margin: *margin,
                         min_eigenvalue: lam,
                         slack: lam - margin,
+                        scale,
                     }
                 }
                 ConstraintBody::Equality { expr, .. } => {
                     let E = expr.eval(values)?;
                     let res = -E.abs().max();
+                    let E0 = expr.constant_part();
+                    let scale = (&E - &E0).abs().max().max(E0.abs().max());
                     ConstraintReport {
                         name: con.name.clone(),
                         family: con.family.clone(),
@@ -600,6 +627,7 @@ impl Problem {
                         margin: 0.0,
                         min_eigenvalue: res,
                         slack: res,
+                        scale,
                     }
                 }
                 ConstraintBody::Scalar { expr, sense, rhs } => {
@@ -616,6 +644,7 @@ impl Problem {
                         margin: 0.0,
                         min_eigenvalue: s,
                         slack: s,
+                        scale: e.abs().max(rhs.abs()),
                     }
                 }
             };
@@ -640,6 +669,7 @@ impl Problem {
         let t0 = Instant::now();
         let data = self.conic_data();
         let P = CscMatrix::zeros((self.n_coords, self.n_coords));
+        let method = settings.direct_solve_method.resolve(data.b.len());
         let clarabel_settings = DefaultSettingsBuilder::default()
             .verbose(settings.verbose)
             .max_iter(settings.max_iter)
@@ -648,7 +678,7 @@ impl Problem {
             .tol_gap_rel(settings.tol_gap_rel)
             .tol_feas(settings.tol_feas)
             .max_threads(settings.max_threads)
-            .direct_solve_method(settings.direct_solve_method.as_str().to_string())
+            .direct_solve_method(method.as_str().to_string())
             .chordal_decomposition_enable(settings.chordal_decomposition)
             .iterative_refinement_enable(settings.iterative_refinement)
             .build()
@@ -688,7 +718,10 @@ impl Problem {
             dual_residual: sol.r_dual,
             coordinates: self.n_coords,
             rows: data.b.len(),
-            settings: settings.clone(),
+            settings: SolverSettings {
+                direct_solve_method: method,
+                ..settings.clone()
+            },
         };
         let quality = match sol.status {
             SolverStatus::Solved => Quality::Solved,

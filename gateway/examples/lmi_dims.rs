@@ -1,0 +1,100 @@
+//! Instrumentation: run one design on a seeded random plant and print, for every LMI solve,
+//! the conic dimensions handed to Clarabel, iterations and times; export the problems.
+//! `cargo run --release -p ftc-gateway --example lmi_dims -- N STRATEGY OUTDIR`
+use ftc_gateway::design::{design_with, DesignOptions, Strategy};
+use ftc_gateway::lmi::testbed::SeededRng;
+use nalgebra::DMatrix;
+use plants::design::DesignModel;
+use std::time::Instant;
+
+#[allow(non_snake_case)]
+fn random_plant(n: usize, seed: u64) -> DesignModel {
+    let mut rng = SeededRng::new(seed);
+    let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
+    let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.3;
+    let B = rng.normal_matrix(n, m);
+    let C = rng.normal_matrix(p, n);
+    let mut dm = DesignModel::linear(A, B.clone(), C);
+    dm.D = rng.normal_matrix(n, l) * 0.5;
+    dm.D2 = DMatrix::zeros(p, l);
+    dm.F = B.columns(0, 1).into_owned();
+    dm.fault_names = vec!["fa".into()];
+    dm.M = Some(DMatrix::identity(n, n) * 0.1);
+    dm.N = Some(DMatrix::identity(n, n) * 0.1);
+    dm
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let which = args.get(1).cloned().unwrap_or_else(|| "16".into());
+    let s = Strategy::parse(args.get(2).map_or("nominal", |s| s.as_str())).unwrap();
+    let out = args
+        .get(3)
+        .cloned()
+        .unwrap_or_else(|| "/tmp/lmi_dims".into());
+    std::fs::create_dir_all(&out).unwrap();
+    let dm = match which.parse::<usize>() {
+        Ok(n) => random_plant(
+            n,
+            std::env::var("SEED").map_or(100 + n as u64, |s| s.parse().unwrap()),
+        ),
+        Err(_) => plants::models::builtin(&which).unwrap().design_model(),
+    };
+    std::fs::write(
+        format!("{out}/plant.json"),
+        serde_json::to_string(&dm).unwrap(),
+    )
+    .unwrap();
+    let mut opts = DesignOptions::default();
+    opts.iterative.max_iterations = 3;
+    let reps: usize = std::env::var("REPS").map_or(1, |s| s.parse().unwrap());
+    for _ in 1..reps {
+        let t0 = Instant::now();
+        let _ = design_with(&dm, "random", s, &opts, None);
+        println!("rep {:.1} ms", 1e3 * t0.elapsed().as_secs_f64());
+    }
+    let t0 = Instant::now();
+    let d = design_with(
+        &dm,
+        "random",
+        s,
+        &opts,
+        Some(std::path::Path::new(&format!("{out}/export"))),
+    );
+    let total = t0.elapsed().as_secs_f64();
+    let d = match d {
+        Ok(d) => d,
+        Err(e) => {
+            println!("design failed after {:.1} ms: {e}", 1e3 * total);
+            return;
+        }
+    };
+    for n in &d.report.notes {
+        println!("note: {n}");
+    }
+    let mut solve = 0.0;
+    let mut build = 0.0;
+    for (i, p) in d.problems.iter().enumerate() {
+        let info = &p.info;
+        solve += info.solve_time_s;
+        build += info.build_time_s;
+        println!(
+            "{i:2} {:40} vars {:4} rows {:5} it {:3} status {:12} solve {:8.1} ms build {:6.2} ms",
+            p.step,
+            info.coordinates,
+            info.rows,
+            info.iterations,
+            info.status,
+            1e3 * info.solve_time_s,
+            1e3 * info.build_time_s
+        );
+        std::fs::write(format!("{out}/{i:03}.json"), p.problem.to_json()).unwrap();
+    }
+    println!(
+        "total {:.1} ms, clarabel {:.1} ms, build {:.2} ms, other {:.1} ms",
+        1e3 * total,
+        1e3 * solve,
+        1e3 * build,
+        1e3 * (total - solve - build)
+    );
+}
