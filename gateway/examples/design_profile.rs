@@ -1,6 +1,10 @@
-//! Instrumentation: run one design on a seeded random plant and print, for every LMI solve,
-//! the conic dimensions handed to Clarabel, iterations and times; export the problems.
-//! `cargo run --release -p ftc-gateway --example lmi_dims -- N STRATEGY OUTDIR`
+//! Instrumentation (docs/benchmarks.md, issue 3): run one design and print, for every
+//! recorded LMI solve, its size (coordinates, conic rows), Clarabel's status, iterations and
+//! time, and the split of the wall time into Clarabel / assembly / the rest; write every
+//! problem as neutral JSON (and the design model as `plant.json`) into OUTDIR.
+//! `cargo run --release -p ftc-gateway --example design_profile -- N|PLANT STRATEGY OUTDIR`
+//! (N: the bench's seeded random plant with N states, seed `SEED` or 100 + N; `REPS`
+//! extra untimed-for-the-table repetitions print their wall time).
 use ftc_gateway::design::{design_with, DesignOptions, Strategy};
 use ftc_gateway::lmi::testbed::SeededRng;
 use nalgebra::DMatrix;
