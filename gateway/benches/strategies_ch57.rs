@@ -12,7 +12,8 @@
 //! FtcLoop with the augmented Luenberger observer) at the aircraft size, and of the chapter 7
 //! loop (adaptive sliding-mode ASUIO + backstepping on the DC motor, + state feedback on the
 //! lateral aircraft).
-//! Results: docs/bench-strategies.md.
+//! `FTC_BENCH_SKIP_DESIGN=1` skips part 1; `FTC_BENCH_ONLY=<strategy>` keeps only that
+//! strategy's design rows. Results: docs/bench-strategies.md.
 #![allow(non_snake_case)]
 
 use criterion::Criterion;
@@ -144,6 +145,10 @@ fn design_table() {
             random_ch5_plant(n, n / 2 + 1, 950 + n as u64),
             Strategy::SimultaneousOutput,
         ));
+    }
+    // FTC_BENCH_ONLY=<strategy>: only that strategy's rows.
+    if let Ok(only) = std::env::var("FTC_BENCH_ONLY") {
+        cases.retain(|(_, _, s)| s.name() == only);
     }
     let mut rows = Vec::new();
     for (name, dm, s) in &cases {

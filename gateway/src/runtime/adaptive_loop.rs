@@ -353,16 +353,16 @@ enum Law {
 /// The chapter 7 loop.
 pub struct AdaptiveFtcLoop {
     name: String,
-    H: Flat,
+    // Composed once (the step cost target is 200 ns): x̄̂ = z + (H U_y) y,
+    // e_y = ((I − C̄H) U_y) y − C̄ z, f̄̂ = Γ_f v_eq, d̂ = D_z x̄̂ + (D_f Γ_f) v_eq, and the
+    // exact ZOH z⁺ = [Φ Γ_u Γ_y U_y Γ_v] [z; u; y; v] as one product.
+    HUy: Flat,
+    EyY: Flat,
     Cbar: Flat,
-    Uy: Flat,
     Gf: Flat,
     Dz: Flat,
-    Df: Flat,
-    Phi: Flat,
-    Gam_u: Flat,
-    Gam_y: Flat,
-    Gam_v: Flat,
+    DfGf: Flat,
+    Adv: Flat,
     law: Law,
     sigma0: f64,
     epsilon: f64,
@@ -385,14 +385,13 @@ pub struct AdaptiveFtcLoop {
     veq: Vec<f64>,
     // Work.
     y: Vec<f64>,
-    ybar: Vec<f64>,
+    stacked: Vec<f64>,
     xbar: Vec<f64>,
     ey: Vec<f64>,
     v: Vec<f64>,
     fbar: Vec<f64>,
     dhat: Vec<f64>,
     u: Vec<f64>,
-    z_next: Vec<f64>,
     ey_norm: f64,
     signal_names: Vec<String>,
 }
@@ -457,7 +456,18 @@ impl AdaptiveFtcLoop {
         let (Phi, Gam) = zoh(&N, &Bs, dt_s).ok_or_else(|| GainsError::NonFinite {
             key: "adaptive (discretised observer)".into(),
         })?;
-        let col = |j0: usize, k: usize| Rows::from_matrix(&Gam.columns(j0, k).into_owned());
+        let Uy = g.Uy.to_matrix("adaptive.Uy", p, p)?;
+        let H = g.H.to_matrix("adaptive.H", nz, p)?;
+        let Gf = g.Gf.to_matrix("adaptive.Gf", nfb, p)?;
+        let Df = g.Df.to_matrix("adaptive.Df", nd, nfb)?;
+        let mut adv = DMatrix::zeros(nz, nz + m + 2 * p);
+        adv.columns_mut(0, nz).copy_from(&Phi);
+        adv.columns_mut(nz, m).copy_from(&Gam.columns(0, m));
+        adv.columns_mut(nz + m, p)
+            .copy_from(&(Gam.columns(m, p) * &Uy));
+        adv.columns_mut(nz + m + p, p)
+            .copy_from(&Gam.columns(m + p, p));
+        let EyYm = (DMatrix::identity(p, p) - &Cbar * &H) * &Uy;
         let law = match &g.controller {
             LoopController::Backstepping(bs) => {
                 let law = BacksteppingLaw::new(bs)?;
@@ -525,16 +535,13 @@ impl AdaptiveFtcLoop {
         };
         Ok(AdaptiveFtcLoop {
             name: gains.provenance.strategy.clone(),
-            H: Flat::from_rows(&g.H, "adaptive.H", nz, p)?,
+            HUy: Flat::from_rows(&Rows::from_matrix(&(&H * &Uy)), "H·U_y", nz, p)?,
+            EyY: Flat::from_rows(&Rows::from_matrix(&EyYm), "(I − C̄H)U_y", p, p)?,
             Cbar: Flat::from_rows(&g.Cbar, "adaptive.Cbar", p, nz)?,
-            Uy: Flat::from_rows(&g.Uy, "adaptive.Uy", p, p)?,
             Gf: Flat::from_rows(&g.Gf, "adaptive.Gf", nfb, p)?,
             Dz: Flat::from_rows(&g.Dz, "adaptive.Dz", nd, nz)?,
-            Df: Flat::from_rows(&g.Df, "adaptive.Df", nd, nfb)?,
-            Phi: Flat::from_rows(&Rows::from_matrix(&Phi), "Φ", nz, nz)?,
-            Gam_u: Flat::from_rows(&col(0, m), "Γ_u", nz, m)?,
-            Gam_y: Flat::from_rows(&col(m, p), "Γ_y", nz, p)?,
-            Gam_v: Flat::from_rows(&col(m + p, p), "Γ_v", nz, p)?,
+            DfGf: Flat::from_rows(&Rows::from_matrix(&(&Df * &Gf)), "D_f·Γ_f", nd, p)?,
+            Adv: Flat::from_rows(&Rows::from_matrix(&adv), "[Φ Γ]", nz, nz + m + 2 * p)?,
             law,
             sigma0: g.sigma0,
             epsilon: g.epsilon,
@@ -554,14 +561,13 @@ impl AdaptiveFtcLoop {
             rho: 0.0,
             veq: vec![0.0; p],
             y: vec![0.0; p],
-            ybar: vec![0.0; p],
+            stacked: vec![0.0; nz + m + 2 * p],
             xbar: vec![0.0; nz],
             ey: vec![0.0; p],
             v: vec![0.0; p],
             fbar: vec![0.0; nfb],
             dhat: vec![0.0; nd],
             u: vec![0.0; m],
-            z_next: vec![0.0; nz],
             ey_norm: 0.0,
             signal_names,
         })
@@ -597,17 +603,16 @@ impl AdaptiveFtcLoop {
     }
 
     fn observer_front(&mut self) {
-        self.Uy.apply(&self.y, &mut self.ybar, false);
-        self.H.apply(&self.ybar, &mut self.xbar, false);
+        self.HUy.apply(&self.y, &mut self.xbar, false);
         for (x, z) in self.xbar.iter_mut().zip(&self.z) {
             *x += z;
         }
-        self.Cbar.apply(&self.xbar, &mut self.ey, false);
-        let mut n2 = 0.0;
-        for (e, yb) in self.ey.iter_mut().zip(&self.ybar) {
-            *e = yb - *e;
-            n2 += *e * *e;
+        self.Cbar.apply(&self.z, &mut self.ey, false);
+        for e in self.ey.iter_mut() {
+            *e = -*e;
         }
+        self.EyY.apply(&self.y, &mut self.ey, true);
+        let n2: f64 = self.ey.iter().map(|e| e * e).sum();
         let en = n2.sqrt();
         self.ey_norm = en;
         let denom = en + self.theta;
@@ -621,15 +626,16 @@ impl AdaptiveFtcLoop {
         }
         self.Gf.apply(&self.veq, &mut self.fbar, false);
         self.Dz.apply(&self.xbar, &mut self.dhat, false);
-        self.Df.apply(&self.fbar, &mut self.dhat, true);
+        self.DfGf.apply(&self.veq, &mut self.dhat, true);
     }
 
     fn observer_advance(&mut self) {
-        self.Phi.apply(&self.z, &mut self.z_next, false);
-        self.Gam_u.apply(&self.u, &mut self.z_next, true);
-        self.Gam_y.apply(&self.ybar, &mut self.z_next, true);
-        self.Gam_v.apply(&self.v, &mut self.z_next, true);
-        std::mem::swap(&mut self.z, &mut self.z_next);
+        let (nz, m, p) = (self.z.len(), self.u.len(), self.y.len());
+        self.stacked[..nz].copy_from_slice(&self.z);
+        self.stacked[nz..nz + m].copy_from_slice(&self.u);
+        self.stacked[nz + m..nz + m + p].copy_from_slice(&self.y);
+        self.stacked[nz + m + p..].copy_from_slice(&self.v);
+        self.Adv.apply(&self.stacked, &mut self.z, false);
         if self.ey_norm > self.reach * (self.rho + self.epsilon) {
             self.rho += self.dt_s * self.sigma0 * self.ey_norm;
         }
