@@ -16,7 +16,13 @@
 //! scale = 57.29577951308232       # DBC physical value = scale · signal + offset
 //! [[command]]                     # gateway → emulator
 //! [[estimate]]                    # gateway → bus, fault estimates
+//! step = ["Angles.Step"]          # optional: unsigned DBC signals that carry the step
+//!                                 # index k (mod 2^size) of the SYNC their frame answers
 //! ```
+//!
+//! A step signal tags a frame with its period, so a late measurement frame (real time:
+//! it missed its SYNC window and arrives in the next one) is told from a current one and
+//! dropped instead of mixed in; the emulator writes k into it, the gateway checks it.
 //!
 //! Loading checks everything it can name: the file parses (serde, with the line), the DBC
 //! loads ([`crate::dbc::DbcError`]), every `dbc` key names an existing message and signal,
@@ -80,6 +86,8 @@ struct RawMap {
     command: Vec<RawBinding>,
     #[serde(default)]
     estimate: Vec<RawBinding>,
+    #[serde(default)]
+    step: Vec<String>,
 }
 
 fn default_bitrate() -> u32 {
@@ -209,6 +217,8 @@ pub struct CanSignalMap {
     pub command: Direction,
     /// Gateway → bus (estimates).
     pub estimate: Direction,
+    /// Per DBC message (by index): the signal carrying the step index, if any.
+    pub step_signal: Vec<Option<usize>>,
 }
 
 fn line_of(text: &str, needle: &str) -> Option<usize> {
@@ -355,10 +365,41 @@ impl CanSignalMap {
             }
             dirs.push(Direction { bindings, messages });
         }
+        let mut step_signal = vec![None; db.messages.len()];
+        for (i, name) in raw.step.iter().enumerate() {
+            let key = format!("step[{i}]");
+            let needle = format!("\"{name}\"");
+            let found = name.split_once('.').and_then(|(mname, sname)| {
+                let mi = db.messages.iter().position(|m| m.name == mname)?;
+                Some((mi, db.messages[mi].signal_index(sname)?))
+            });
+            let Some((mi, si)) = found else {
+                return Err(invalid(
+                    key,
+                    &needle,
+                    format!("`{name}` is not a MESSAGE.SIGNAL of {}", dbc_path.display()),
+                ));
+            };
+            let sig = &db.messages[mi].signals[si];
+            if used.iter().any(|(m, s, _)| *m == mi && *s == si) {
+                return Err(invalid(key, &needle, format!("{name} is also bound to a plant signal")));
+            }
+            if sig.kind != crate::dbc::ValueKind::Unsigned || sig.size > 32 || sig.factor != 1.0 || sig.offset != 0.0 {
+                return Err(invalid(
+                    key,
+                    &needle,
+                    format!("{name} must be an unsigned integer signal of at most 32 bits, factor 1, offset 0"),
+                ));
+            }
+            if step_signal[mi].replace(si).is_some() {
+                return Err(invalid(key, &needle, format!("message {} has two step signals", db.messages[mi].name)));
+            }
+        }
         let estimate = dirs.pop().expect("3");
         let command = dirs.pop().expect("3");
         let measurement = dirs.pop().expect("3");
         Ok(CanSignalMap {
+            step_signal,
             file: file.to_path_buf(),
             plant: raw.plant,
             bitrate: raw.bitrate,
@@ -381,6 +422,17 @@ impl CanSignalMap {
         &self,
         dir: &Direction,
         values: &[f64],
+        out: impl FnMut(CanFrame),
+    ) -> Result<(), EncodeError> {
+        self.encode_at(dir, values, 0, out)
+    }
+
+    /// [`CanSignalMap::encode`], with `step` (mod 2^size) in the messages' step signals.
+    pub fn encode_at(
+        &self,
+        dir: &Direction,
+        values: &[f64],
+        step: u32,
         mut out: impl FnMut(CanFrame),
     ) -> Result<(), EncodeError> {
         let mut buf = [0.0f64; 64];
@@ -394,6 +446,9 @@ impl CanSignalMap {
                 if b.message == mi && b.dbc_signal < 64 {
                     buf[b.dbc_signal] = b.scale * v + b.offset;
                 }
+            }
+            if let Some((si, v)) = self.step_value(mi, step).filter(|&(si, _)| si < 64) {
+                buf[si] = v;
             }
             out(m.encode(&buf[..n])?);
         }
@@ -426,9 +481,52 @@ impl CanSignalMap {
         Ok(Some(1u64 << pos))
     }
 
+    /// The step signal of message `mi` and the physical value that tags `step`, if the
+    /// message has one (for encoders that fill the signal values themselves).
+    pub fn step_value(&self, mi: usize, step: u32) -> Option<(usize, f64)> {
+        let si = self.step_signal.get(mi).copied().flatten()?;
+        Some((si, step_mod(step, self.db.messages[mi].signals[si].size) as f64))
+    }
+
+    /// Whether `f` is tagged with `step` (mod 2^size): `None` when its message has no step
+    /// signal (or does not decode).
+    pub fn step_matches(&self, f: &CanFrame, step: u32) -> Option<bool> {
+        let mi = self.db.index_of(f.id())?;
+        let si = self.step_signal[mi]?;
+        let m = &self.db.messages[mi];
+        let mut buf = [0.0f64; 64];
+        let n = m.signals.len().min(64);
+        m.decode(f, &mut buf[..n]).ok()?;
+        Some(buf.get(si)? == &(step_mod(step, m.signals[si].size) as f64))
+    }
+
+    /// The full step index whose tag `f` carries, taken as the latest one not after `near`
+    /// (a tag mod 2^size is ambiguous only for frames 2^size periods late); `None`
+    /// when its message has no step signal.
+    pub fn step_near(&self, f: &CanFrame, near: u32) -> Option<u32> {
+        let mi = self.db.index_of(f.id())?;
+        let si = self.step_signal[mi]?;
+        let m = &self.db.messages[mi];
+        let mut buf = [0.0f64; 64];
+        let n = m.signals.len().min(64);
+        m.decode(f, &mut buf[..n]).ok()?;
+        let bits = m.signals[si].size;
+        let tag = *buf.get(si)? as u32;
+        let back = step_mod(near.wrapping_sub(tag), bits);
+        Some(near.wrapping_sub(back))
+    }
+
     /// Whether an id belongs to any message of the DBC.
     pub fn knows(&self, id: CanId) -> bool {
         self.db.index_of(id).is_some()
+    }
+}
+
+fn step_mod(step: u32, bits: u16) -> u32 {
+    if bits >= 32 {
+        step
+    } else {
+        step & ((1u32 << bits) - 1)
     }
 }
 

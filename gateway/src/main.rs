@@ -231,9 +231,15 @@ struct RunCli {
     /// lockstep or realtime.
     #[arg(long)]
     clock: Option<String>,
-    /// The plant's connection string (udpin:, udpout:, tcpin:, tcpout:, serial:PATH:BAUD).
+    /// The plant's connection string: MAVLink (udpin:, udpout:, tcpin:, tcpout:,
+    /// serial:PATH:BAUD) or CAN (slcan:tcpin:|tcpout:|serial:|pty:…, socketcan:IFACE,
+    /// socketcanfd:IFACE). The string selects the bus.
     #[arg(long)]
     plant_link: Option<String>,
+    /// mavlink or can: the bus the links must be on. Optional, since the link strings
+    /// already select it; given, a link of the other bus is an error (exit code 2).
+    #[arg(long)]
+    bus: Option<String>,
     /// The real controller's connection string (augment, monitor).
     #[arg(long)]
     controller_link: Option<String>,
@@ -341,6 +347,12 @@ impl RunCli {
                 return Err(bad("--failsafe", format!("`{a}` is not hold, zero or neutral")).into())
             }
         };
+        let bus = match self.bus.as_deref() {
+            None => None,
+            Some(b) => Some(app::run_cmd::Bus::parse(b).ok_or_else(|| {
+                bad("--bus", format!("`{b}` is not mavlink or can"))
+            })?),
+        };
         let path = |p: Option<PathBuf>| p.map(|p| p.display().to_string());
         let overrides = GatewayFile {
             mode,
@@ -385,6 +397,7 @@ impl RunCli {
             spin_us: self.spin_us,
             max_steps: self.max_steps,
             idle_exit_s: self.idle_exit_s,
+            bus,
         })
     }
 }

@@ -8,7 +8,9 @@
 //! and counted), the plant integrates from t_{k−1} to t_k, and the measurement frames of
 //! y_k go out. A SYNC for the current step again (the gateway's lockstep resend) resends
 //! y_k without stepping; an older one is dropped and counted; a jump of several steps
-//! (real time, lost SYNCs) steps with the held command. Both clocks are the gateway's: on
+//! (real time, lost SYNCs) steps with the held command. Measurement messages with a step
+//! signal (the signal map's `step`) carry k (mod 2^size), so the gateway can tell a late
+//! frame from a current one. Both clocks are the gateway's: on
 //! CAN the bus master paces the loop in lockstep and in real time alike.
 //!
 //! Heartbeats: boot-up (0x00) then operational (0x05) every `heartbeat_ms` on 0x700 +
@@ -212,6 +214,7 @@ impl CanEmulator {
             self.sim.measure();
             self.measured = true;
         }
+        let step = self.sim.step_index() as u32;
         let y = self.sim.measurement();
         for (b, &i) in self.y_index.iter().enumerate() {
             self.y_bus[b] = y[i];
@@ -227,6 +230,10 @@ impl CanEmulator {
                 if bind.message == mi && bind.dbc_signal < 64 {
                     vals[bind.dbc_signal] = bind.scale * self.y_bus[b] + bind.offset;
                 }
+            }
+            // the period this frame answers, where the DBC has room for it
+            if let Some((si, v)) = self.map.step_value(mi, step).filter(|&(si, _)| si < 64) {
+                vals[si] = v;
             }
             let (f, c) = m.encode_clamped(&vals[..m.signals.len().min(64)]);
             clamped += c as u64;

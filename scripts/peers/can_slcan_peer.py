@@ -15,6 +15,21 @@ TCP `socket://HOST:PORT` or a pty path) and cantools with the same DBC.
       DLC, RTR, FD, unknown id, malformed SLCAN line), then goes silent (no heartbeat, no
       answers) for --outage-s and comes back; prints JSON with the commands seen before,
       during and after the outage.
+  can_slcan_peer.py controller --channel socket://HOST:PORT --dbc config/can/helicopter.dbc OUT.json
+        [--master] [--tap socket://HOST:PORT] [--silent-at-step K --silent-s S]
+      an external helicopter controller (the PD law of mav_peer.py's fc, in volts): after
+      each SYNC it waits for Angles and Rates of one step, answers with MotorVoltages
+      (Step echoed from Rates.Step). Behind an augmenting gateway (its controller link)
+      the gateway is the master; with --master it is the bus master itself, talking to the
+      emulator directly: SYNC (5-byte form) after each answer, resent after 100 ms. --tap
+      copies every frame it receives and sends to a second link (a tee into a monitoring
+      gateway). --silent-at-step: from that step on, stop answering for S s of wall time
+      (the controller-silence failsafe test), then resume. Ends on the emulator's stopped
+      heartbeat (0x702, 0x04) or 5 s of silence. Writes JSON: answered, steps seen, the
+      silence window (wall times, steps) and frames it got from the gateway by id.
+      --fd-at-step K: at step K, also send four CAN FD frames to the tap (two on DBC
+      measurement ids, one with bit-rate switch; an unknown 11-bit and an unknown 29-bit
+      id). SLCAN has no error frames, so none can be sent from here.
   can_slcan_peer.py decodelog --log FILE --dbc DBC
       decodes every frame of a candump log that the DBC knows with cantools; prints JSON
       {message: [[t, {signal: value}], ...]}.
@@ -118,6 +133,129 @@ def fake_emulator(args):
                       "during_values": seen["during"], "last_before": seen["before"][-1] if seen["before"] else None}))
 
 
+def controller(args):
+    import can
+    import cantools
+
+    db = cantools.database.load_file(args.dbc)
+    angles = db.get_message_by_name("Angles")
+    rates = db.get_message_by_name("Rates")
+    cmd = db.get_message_by_name("MotorVoltages")
+    bus = can.Bus(interface="slcan", channel=args.channel, bitrate=1000000)
+    tap = can.Bus(interface="slcan", channel=args.tap, bitrate=1000000) if args.tap else None
+
+    def send(m):
+        bus.send(m)
+        if tap is not None:
+            tap.send(m)
+
+    def drain_tap():
+        # what the gateway sent into the tap (heartbeats, estimates; never a command)
+        while True:
+            g = tap.recv(timeout=0)
+            if g is None:
+                return
+            from_gateway[hex(g.arbitration_id)] = from_gateway.get(hex(g.arbitration_id), 0) + 1
+
+    def sync(k):
+        send(can.Message(arbitration_id=0x080, data=bytes([1 + k % 240]) + k.to_bytes(4, "little"), is_extended_id=False))
+
+    got = {}
+    step, answered, seen = 0, 0, 0
+    from_gateway = {}
+    silent = None  # (t_start, step_start)
+    silence = {}
+    started = not args.master
+    last_rx = time.time()
+    last_sync = 0.0
+    last_hb = 0.0
+    try:
+        while True:
+            now = time.time()
+            if now - last_hb > 0.1:
+                send(can.Message(arbitration_id=0x703, data=[0x05], is_extended_id=False))
+                last_hb = now
+            msg = bus.recv(timeout=0.05)
+            now = time.time()
+            if msg is None:
+                if now - last_rx > 5.0:
+                    break
+                if args.master and started and now - last_sync > 0.1:
+                    sync(step)
+                    last_sync = now
+                continue
+            last_rx = now
+            if tap is not None:
+                tap.send(msg)
+            i = msg.arbitration_id
+            if i == 0x702:
+                if msg.data and msg.data[0] == 0x04:
+                    break
+                if not started:
+                    started = True
+                    sync(step)
+                    last_sync = now
+                continue
+            if i not in (angles.frame_id, rates.frame_id):
+                if i != 0x080:
+                    from_gateway[hex(i)] = from_gateway.get(hex(i), 0) + 1
+                continue
+            m = angles if i == angles.frame_id else rates
+            if len(msg.data) != m.length or msg.is_remote_frame:
+                continue
+            d = m.decode(bytes(msg.data), decode_choices=False)
+            got[m.name] = d
+            if "Angles" not in got or "Rates" not in got:
+                continue
+            a, r = got.pop("Angles"), got.pop("Rates")
+            if (a["Step"] - r["Step"]) % 256 != 0:
+                got["Rates"] = r  # a late Angles: wait for the matching one
+                continue
+            k = r["Step"]
+            seen += 1
+            if tap is not None and args.fd_at_step is not None and k == args.fd_at_step:
+                for fd in (can.Message(arbitration_id=0x182, data=bytes(12), is_fd=True, is_extended_id=False),
+                           can.Message(arbitration_id=0x282, data=bytes(64), is_fd=True, bitrate_switch=True, is_extended_id=False),
+                           can.Message(arbitration_id=0x123, data=bytes(16), is_fd=True, is_extended_id=False),
+                           can.Message(arbitration_id=0x1ABCDEF, data=bytes(20), is_fd=True, is_extended_id=True)):
+                    tap.send(fd)
+            if tap is not None and seen % 200 == 0:
+                drain_tap()
+            if args.silent_at_step is not None and silent is None and k >= args.silent_at_step:
+                silent = (now, k)
+                silence = {"start_wall_s": now, "start_step": k}
+            if silent is not None and "end_wall_s" not in silence:
+                if now - silent[0] < args.silent_s:
+                    silence["measurements_during"] = silence.get("measurements_during", 0) + 1
+                    continue
+                silence.update({"end_wall_s": now, "end_step": k})
+                # drop what piled up while silent: answer the current period only
+                bus.serialPortOrig.reset_input_buffer()
+                bus._buffer.clear()
+                got.clear()
+                continue
+            vs = -11.0 * a["Elevation"] - 11.0 * r["ElevationRate"]
+            vd = -10.0 * a["Pitch"] - 3.3 * r["PitchRate"]
+            vf = max(-12.0, min(12.0, (vs + vd) / 2))
+            vb = max(-12.0, min(12.0, (vs - vd) / 2))
+            data = cmd.encode({"FrontMotor": vf, "BackMotor": vb, "Step": int(k) % 65536})
+            send(can.Message(arbitration_id=cmd.frame_id, data=data, is_extended_id=False))
+            answered += 1
+            if args.master:
+                step += 1
+                sync(step)
+                last_sync = now
+        if tap is not None:
+            time.sleep(0.2)
+            drain_tap()
+    finally:
+        bus.shutdown()
+        if tap is not None:
+            tap.shutdown()
+    json.dump({"answered": answered, "seen": seen, "steps": step, "silence": silence,
+               "from_gateway": from_gateway}, open(args.out, "w"))
+
+
 def decodelog(args):
     import can
     import cantools
@@ -161,13 +299,23 @@ def main():
     f.add_argument("--duration-s", type=float, default=4.0)
     f.add_argument("--outage-at-s", type=float, default=1.5)
     f.add_argument("--outage-s", type=float, default=1.0)
+    c = sub.add_parser("controller")
+    c.add_argument("--channel", required=True)
+    c.add_argument("--dbc", required=True)
+    c.add_argument("--master", action="store_true")
+    c.add_argument("--tap")
+    c.add_argument("--silent-at-step", type=int)
+    c.add_argument("--silent-s", type=float, default=0.0)
+    c.add_argument("out")
+    c.add_argument("--fd-at-step", type=int)
     d = sub.add_parser("decodelog")
     d.add_argument("--log", required=True)
     d.add_argument("--dbc", required=True)
     l = sub.add_parser("logcheck")
     l.add_argument("--log", required=True)
     a = p.parse_args()
-    {"exchange": exchange, "logcheck": logcheck, "fake-emulator": fake_emulator, "decodelog": decodelog}[a.cmd.replace("_", "-")](a)
+    {"exchange": exchange, "logcheck": logcheck, "fake-emulator": fake_emulator, "decodelog": decodelog,
+     "controller": controller}[a.cmd.replace("_", "-")](a)
 
 
 if __name__ == "__main__":

@@ -1,29 +1,59 @@
-//! `ftc-gateway run` on a CAN bus (`--plant-link slcan:…|socketcan:…`): the gateway as the
-//! CANopen-style bus master of the loop. [`CanGateway`] is the sans-IO core (frames in
-//! through `handle_frame`, SYNC out through `poll_sync`, timers through `handle_timeout`);
-//! [`run`] is the IO shell (link, timers, signals, files).
+//! `ftc-gateway run` on a CAN bus (`--plant-link slcan:…|socketcan:…`, or `--bus can`):
+//! the gateway in control, augment or monitor mode. [`CanGateway`] is the sans-IO core
+//! (frames in through `handle_frame`, SYNC out through `poll_sync`, timers through
+//! `handle_timeout`); the mode logic is the bus-independent [`crate::hil::period`], the
+//! same as on MAVLink, keyed by the SYNC's step index. [`run`] is the IO shell (links,
+//! timers, signals, files).
 //!
-//! Per period: SYNC (0x080, counter + step index k) → the emulator's measurement frames
-//! (the DBC messages of `[[measurement]]`) → once all have arrived, y_k goes through the
-//! FE/FTC loop (the same `runtime::build_loop` as in-process and on MAVLink), the plant's
-//! limits clamp u_k (the final stage no law can skip), and the command frames go out;
-//! every `publish_every` periods the fault estimates go out in the `[[estimate]]` frames.
-//! Lockstep: the next SYNC follows the command at once, and a SYNC whose measurements do
-//! not arrive within `--resend-ms` is sent again (the emulator answers it without
-//! stepping). Real time: SYNC on a tokio interval at the control period (missed ticks
-//! are skipped, not bunched); late or missing measurements are counted.
+//! Per period k, by mode:
+//! - **control**: the gateway is the bus master: SYNC (0x080, counter + step k) → the
+//!   emulator's measurement frames (the DBC messages of `[[measurement]]`) → once all
+//!   have arrived, y_k through the FE/FTC loop (the same `runtime::build_plant_loop` as
+//!   in-process and on MAVLink), the plant's limits clamp u_k (the last stage, which no
+//!   law can skip), and the command frames go out;
+//! - **augment**: the gateway joins two CAN segments, the plant's (`--plant-link`) and
+//!   the external controller's (`--controller-link`), as an automotive gateway ECU does:
+//!   it is the master of the plant segment, forwards every plant-side frame (its SYNC,
+//!   measurements, heartbeats) to the controller segment unchanged, takes the
+//!   controller's command frames (the same `[[command]]` messages, so the controller
+//!   needs no change) as the baseline, and sends u_k = u_base,k + K_f f̂_k on the plant
+//!   segment; the controller's other frames go to the plant segment unchanged;
+//! - **monitor**: one bus (`--plant-link`; a second tap `--controller-link` is merged
+//!   in): someone else is the master. The gateway follows the SYNCs it sees, takes the
+//!   measurements and the controller's command frames, runs FE and publishes the
+//!   estimates; it never sends SYNC or a command.
+//!
+//! Every `publish_every` periods the fault estimates go out in the `[[estimate]]` frames.
+//! Lockstep (control, augment): the next SYNC follows the period's command at once, and a
+//! SYNC whose measurements (or, in augment, whose controller answer) do not arrive within
+//! `--resend-ms` is sent again (the emulator answers it without stepping; in augment the
+//! measurements are forwarded to the controller again). Real time: SYNC on a tokio
+//! interval at the control period (missed ticks are skipped, not bunched); late or
+//! missing measurements are counted. Measurement frames whose message carries a step
+//! signal (the signal map's `[step]`) and whose step is not the awaited one are dropped
+//! and counted (`wrong_step`); without one a late frame is told apart only by arriving
+//! outside its SYNC window.
 //!
 //! Liveness: our heartbeat (0x700 + node: boot-up, then operational every
 //! `heartbeat_ms`) goes out before the first SYNC, and the first SYNC waits for the
 //! emulator's heartbeat. The emulator's heartbeat missing for `heartbeat_timeout_ms`, or
 //! no complete measurement for `timeout_periods` periods, enters the failsafe of
-//! `hil::failsafe` (hold, zero or neutral, sent every period); both back leaves it. The
-//! emulator's `stopped` heartbeat ends the run. Every frame in and out goes to the candump
-//! log (`--tlog PATH` names it on CAN). Only `control` mode runs on CAN so far.
+//! `hil::failsafe` (control: hold, zero or neutral, sent every period; augment: the
+//! baseline passes through without compensation); both back leaves it. In augment, no
+//! controller command for `timeout_periods` periods (wall time) enters the controller
+//! failsafe: the waiting period and every later one get the failsafe command until the
+//! controller speaks again. The emulator's `stopped` heartbeat ends the run. Error frames
+//! and frames the DBC cannot carry (FD on a classic message, wrong DLC, RTR) are counted
+//! and dropped, the first of each kind logged. Every frame in and out on the plant link
+//! goes to the candump log (`--tlog PATH`).
 
 use crate::gains::Gains;
 use crate::hil::config::{ClockMode, GatewayFile, Mode};
 use crate::hil::failsafe::{Failsafe, FailsafeAction};
+use crate::hil::period::{
+    CommandOutcome, ControllerEvent, Law, MeasurementOutcome, PeriodLoop,
+};
+use crate::hil::LinkId;
 use anyhow::{bail, Context, Result};
 use bus::health::{HealthEvent, LinkHealth, LinkState};
 use ftc_can::candump::CandumpWriter;
@@ -31,7 +61,6 @@ use ftc_can::canopen::{self, Classified, HeartbeatEvent, HeartbeatMonitor, NmtSt
 use ftc_can::signal_map::CanSignalMap;
 use ftc_can::transport::{CanEndpoint, CanLink, LinkCounters};
 use ftc_can::{CanFrame, FrameKind};
-use plants::plant::Controller;
 use plants::scenario::Scenario;
 use plants::spec::PlantSpec;
 use plants::time::SimTime;
@@ -50,13 +79,18 @@ pub fn is_can_link(s: &str) -> bool {
 /// What the CAN gateway counted.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
 pub struct CanGatewayStats {
-    /// Complete measurements processed (control periods).
+    /// Complete measurements processed.
     pub measurements: u64,
+    /// Periods completed (control: = measurements; augment and monitor: with the
+    /// controller's command or the failsafe's).
+    pub periods: u64,
     /// Command sets sent.
     pub commands_sent: u64,
     /// SYNCs sent.
     pub syncs_sent: u64,
-    /// Lockstep: SYNCs sent again because the measurements did not come.
+    /// Monitor: SYNCs of another master followed.
+    pub syncs_seen: u64,
+    /// Lockstep: SYNCs sent again because the measurements (or the controller) did not come.
     pub sync_resends: u64,
     /// Real time: periods whose measurements were incomplete at the next SYNC.
     pub periods_missed: u64,
@@ -66,42 +100,83 @@ pub struct CanGatewayStats {
     pub unknown_ids: u64,
     /// DBC frames that did not decode: wrong DLC, RTR, FD on a classic message (dropped).
     pub bad_frames: u64,
-    /// Error frames seen.
+    /// CAN FD frames received (the DBCs are classic CAN: each is also counted as a bad
+    /// frame or an unknown id, and dropped).
+    pub fd_frames: u64,
+    /// Error frames seen (dropped).
     pub error_frames: u64,
-    /// Measurement frames with non-finite values (dropped).
+    /// Measurement or command frames with non-finite values (dropped).
     pub invalid_values: u64,
     /// Measurement frames outside an awaited period (dropped).
     pub unsolicited: u64,
+    /// Measurement frames whose step signal is not the awaited step (dropped).
+    pub wrong_step: u64,
+    /// Controller command sets received (augment, monitor).
+    pub controller_commands: u64,
+    /// Of those, the ones that met their period.
+    pub baselines: u64,
+    /// Of those, the ones for no waiting period (dropped).
+    pub stale_baselines: u64,
+    /// Frames forwarded unchanged between the segments (augment).
+    pub forwarded: u64,
     /// Commands changed by the plant-limit clamp.
     pub saturated_commands: u64,
     /// Command values outside their DBC signal's range (clamped on the wire).
     pub clamped_on_wire: u64,
-    /// Failsafe commands sent.
+    /// Failsafe commands sent (plant or controller side).
     pub failsafe_commands: u64,
     /// Emulator heartbeats received.
     pub heartbeats: u64,
 }
 
+/// Everything [`CanGateway::new`] needs, from config, gains and the signal map.
+pub struct CanSetup {
+    /// The signal map bound to the plant.
+    pub map: CanSignalMap,
+    /// The law (control: the FE/FTC loop; augment, monitor: the observer).
+    pub law: Law,
+    /// Mode.
+    pub mode: Mode,
+    /// Clock.
+    pub clock: ClockMode,
+    /// Control period, ns.
+    pub dt_ns: u64,
+    /// Periods without measurements (augment: without a controller command) before the
+    /// failsafe.
+    pub timeout_periods: u32,
+    /// Failsafe action.
+    pub action: FailsafeAction,
+    /// Neutral command, plant input order.
+    pub neutral: Vec<f64>,
+    /// Publish the estimates every n-th period.
+    pub publish_every: u32,
+}
+
 /// The sans-IO core.
 pub struct CanGateway {
     map: CanSignalMap,
+    mode: Mode,
     clock: ClockMode,
     dt_ns: u64,
     y_index: Vec<usize>,
     u_index: Vec<usize>,
     est_index: Vec<Option<usize>>,
-    law: Box<dyn Controller>,
-    limits: Vec<(f64, f64)>,
+    period: PeriodLoop,
     y_rx: Vec<f64>,
-    y: Vec<f64>,
-    u: Vec<f64>,
     u_bind: Vec<f64>,
-    last_applied: Vec<f64>,
+    u_rx: Vec<f64>,
+    u_plant: Vec<f64>,
     ctrl: Vec<f64>,
     est_bus: Vec<f64>,
     rx_mask: u64,
+    cmd_mask: u64,
+    /// The step the controller's command frames name (their step signal), if any.
+    cmd_step: Option<u32>,
     step: u32,
-    awaiting: bool,
+    awaiting_meas: bool,
+    /// The step of the last complete measurement (monitor: a repeated SYNC is not a
+    /// new period).
+    meas_step: Option<u32>,
     sync_counter: u8,
     publish_every: u64,
     failsafe: Failsafe,
@@ -111,6 +186,8 @@ pub struct CanGateway {
     hb_lost: bool,
     since_ns: u64,
     started: bool,
+    logged_error_frame: bool,
+    logged_bad_frame: bool,
     /// The emulator said it stopped (NMT `stopped` heartbeat).
     pub plant_stopped: bool,
     /// Counters.
@@ -122,18 +199,9 @@ pub struct CanGateway {
 }
 
 impl CanGateway {
-    /// Bind `map` to the plant `spec` and the loop `law`.
-    pub fn new(
-        map: CanSignalMap,
-        spec: &PlantSpec,
-        law: Box<dyn Controller>,
-        dt_ns: u64,
-        clock: ClockMode,
-        timeout_periods: u32,
-        action: FailsafeAction,
-        neutral: Vec<f64>,
-        publish_every: u32,
-    ) -> Result<CanGateway> {
+    /// Bind the signal map to the plant `spec` and the law.
+    pub fn new(s: CanSetup, spec: &PlantSpec) -> Result<CanGateway> {
+        let map = s.map;
         let file = map.file.display().to_string();
         let mut y_index = Vec::new();
         for (i, b) in map.measurement.bindings.iter().enumerate() {
@@ -158,7 +226,7 @@ impl CanGateway {
                 bail!("{file}: no [[command]] carries input `{}`", inp.name);
             }
         }
-        let names = law.signal_names();
+        let names = s.law.signal_names();
         let est_index: Vec<Option<usize>> = map
             .estimate
             .bindings
@@ -174,45 +242,49 @@ impl CanGateway {
                 ));
             }
         }
-        let limits = spec
-            .inputs
-            .iter()
-            .map(|i| {
-                (
-                    i.min.unwrap_or(f64::NEG_INFINITY),
-                    i.max.unwrap_or(f64::INFINITY),
-                )
-            })
-            .collect();
         let hb_timeout = map.nodes.heartbeat_timeout_ms * 1_000_000;
         let emu = map.nodes.emulator;
+        let timeout_ns = s.dt_ns.saturating_mul(s.timeout_periods.max(1) as u64);
+        let period = PeriodLoop::new(
+            s.mode,
+            s.clock,
+            s.law,
+            spec,
+            s.action,
+            s.neutral.clone(),
+            timeout_ns,
+        );
         Ok(CanGateway {
-            clock,
-            dt_ns,
+            mode: s.mode,
+            clock: s.clock,
+            dt_ns: s.dt_ns,
             y_rx: vec![0.0; y_index.len()],
-            y: vec![0.0; spec.outputs.len()],
-            u: vec![0.0; spec.inputs.len()],
             u_bind: vec![0.0; u_index.len()],
-            last_applied: vec![0.0; spec.inputs.len()],
+            u_rx: vec![0.0; u_index.len()],
+            u_plant: vec![0.0; spec.inputs.len()],
             ctrl: vec![0.0; names.len()],
             est_bus: vec![0.0; est_index.len()],
             y_index,
             u_index,
             est_index,
-            law,
-            limits,
+            period,
             rx_mask: 0,
+            cmd_mask: 0,
+            cmd_step: None,
             step: 0,
-            awaiting: false,
+            awaiting_meas: false,
+            meas_step: None,
             sync_counter: 0,
-            publish_every: publish_every.max(1) as u64,
-            failsafe: Failsafe::new(action, neutral),
-            meas_health: LinkHealth::new(dt_ns.saturating_mul(timeout_periods.max(1) as u64)),
+            publish_every: s.publish_every.max(1) as u64,
+            failsafe: Failsafe::new(s.action, s.neutral),
+            meas_health: LinkHealth::new(timeout_ns),
             meas_lost: false,
             hb: HeartbeatMonitor::new(emu, hb_timeout),
             hb_lost: false,
             since_ns: 0,
             started: false,
+            logged_error_frame: false,
+            logged_bad_frame: false,
             plant_stopped: false,
             stats: CanGatewayStats::default(),
             announcements,
@@ -222,12 +294,20 @@ impl CanGateway {
         })
     }
 
-    /// CSV columns of the loop rows.
+    /// CSV columns of the loop rows (the MAVLink gateway's schema).
     pub fn columns(&self, spec: &PlantSpec) -> Vec<String> {
         let mut c = vec!["t_s".to_string()];
         c.extend(spec.outputs.iter().map(|o| format!("y:{}", o.name)));
+        c.extend(spec.inputs.iter().map(|i| format!("base:{}", i.name)));
+        c.extend(spec.inputs.iter().map(|i| format!("comp:{}", i.name)));
         c.extend(spec.inputs.iter().map(|i| format!("u:{}", i.name)));
-        c.extend(self.law.signal_names().iter().map(|s| format!("ctrl:{s}")));
+        c.extend(
+            self.period
+                .law()
+                .signal_names()
+                .iter()
+                .map(|s| format!("ctrl:{s}")),
+        );
         c.push("failsafe".into());
         c.push("plant_link_up".into());
         c
@@ -242,24 +322,35 @@ impl CanGateway {
         }
     }
 
+    /// The mode.
+    pub fn mode(&self) -> Mode {
+        self.mode
+    }
+
     /// Whether the emulator's heartbeat arrives.
     pub fn peer_alive(&self) -> bool {
         self.hb.alive()
     }
 
-    /// Whether the failsafe is active.
+    /// Whether a failsafe (plant or controller side) is active.
     pub fn in_failsafe(&self) -> bool {
-        self.failsafe.is_active()
+        self.failsafe.is_active() || self.period.controller_failsafe_active()
     }
 
-    /// Failsafe entries and recoveries.
+    /// Plant-side failsafe entries and recoveries.
     pub fn failsafe_counts(&self) -> (u64, u64) {
         (self.failsafe.entries, self.failsafe.recoveries)
     }
 
-    /// Whether the measurements of the last SYNC are still awaited.
+    /// Controller-side failsafe entries and recoveries (augment).
+    pub fn controller_failsafe_counts(&self) -> (u64, u64) {
+        self.period.counts.controller_failsafe
+    }
+
+    /// Whether the period of the last SYNC is still open (its measurements, or in
+    /// augment the controller's command, awaited).
     pub fn awaiting(&self) -> bool {
-        self.awaiting
+        self.awaiting_meas || self.period.pending().is_some()
     }
 
     /// The step the next (or current) SYNC carries.
@@ -267,31 +358,55 @@ impl CanGateway {
         self.step
     }
 
+    /// When to call [`CanGateway::handle_timeout`] next without input (monotonic ns).
+    pub fn poll_timeout(&self) -> Option<u64> {
+        [self.meas_health.poll_timeout(), self.period.poll_timeout()]
+            .into_iter()
+            .flatten()
+            .min()
+    }
+
     /// Start watching the links at `now_ns` (timeouts count from here).
     pub fn start(&mut self, now_ns: u64) {
         self.started = true;
         self.since_ns = now_ns;
         self.meas_health.handle_data(now_ns);
+        self.period.start(now_ns);
     }
 
-    /// SYNC for the next period (lockstep: the next step; real time: `tick`, skipping
-    /// periods whose measurements never came).
-    pub fn poll_sync(&mut self, tick: Option<u32>, out: &mut Vec<CanFrame>) {
+    /// SYNC for the next period (lockstep: the next step, or the same one again while it
+    /// is open; real time: `tick`, skipping periods whose measurements never came). The
+    /// bus master's job: never in monitor.
+    pub fn poll_sync(&mut self, tick: Option<u32>, out: &mut Vec<(LinkId, CanFrame)>) {
+        if self.mode == Mode::Monitor {
+            return;
+        }
         if let Some(t) = tick {
-            if self.awaiting {
+            if self.awaiting_meas {
                 self.stats.periods_missed += 1;
             }
             self.step = self.step.max(t);
-        } else if self.awaiting {
+        } else if self.awaiting() {
             self.stats.sync_resends += 1;
         }
         self.sync_counter = canopen::next_sync_counter(self.sync_counter);
-        out.push(canopen::sync(self.sync_counter, self.step));
-        self.stats.syncs_sent += 1;
-        if !self.awaiting || tick.is_some() {
-            self.rx_mask = 0;
+        let f = canopen::sync(self.sync_counter, self.step);
+        out.push((LinkId::Plant, f));
+        if self.mode == Mode::Augment {
+            out.push((LinkId::Controller, f));
+            self.stats.forwarded += 1;
         }
-        self.awaiting = true;
+        self.stats.syncs_sent += 1;
+        // a new period (or a real-time tick) starts collecting afresh; a resend keeps
+        // what already came
+        if tick.is_some() || !self.awaiting() {
+            self.rx_mask = 0;
+            self.awaiting_meas = true;
+        }
+    }
+
+    fn now_s(&self) -> f64 {
+        self.step as f64 * self.dt_ns as f64 * 1e-9
     }
 
     fn transition(&mut self, now_ns: u64) {
@@ -300,10 +415,14 @@ impl CanGateway {
             let silent = now_ns.saturating_sub(self.since_ns);
             self.failsafe
                 .handle_event(HealthEvent::Lost { silent_ns: silent });
+            let what = match self.mode {
+                Mode::Control => format!("failsafe ({:?})", self.failsafe.action()),
+                Mode::Augment => "failsafe: the baseline passes through".into(),
+                Mode::Monitor => "failsafe: estimates stale".into(),
+            };
             self.announcements.push(format!(
-                "CAN: failsafe ({:?}) at t={:.2} s: {}",
-                self.failsafe.action(),
-                self.step as f64 * self.dt_ns as f64 * 1e-9,
+                "CAN: {what} at t={:.2} s: {}",
+                self.now_s(),
                 if self.hb_lost {
                     "emulator heartbeat lost"
                 } else {
@@ -313,16 +432,42 @@ impl CanGateway {
         } else if !lost && self.failsafe.is_active() {
             self.failsafe
                 .handle_event(HealthEvent::Recovered { outage_ns: 0 });
-            self.announcements.push(format!(
-                "CAN: failsafe left at t={:.2} s",
-                self.step as f64 * self.dt_ns as f64 * 1e-9
-            ));
+            self.announcements
+                .push(format!("CAN: failsafe left at t={:.2} s", self.now_s()));
         }
     }
 
-    /// Timers: heartbeat and measurement timeouts; in failsafe (real time), the failsafe
-    /// command for this period.
-    pub fn handle_timeout(&mut self, now_ns: u64, out: &mut Vec<CanFrame>) {
+    /// Controller liveness changes (augment): announced; in lockstep a period left
+    /// waiting by a controller just declared lost is answered with the failsafe command.
+    fn controller_events(&mut self, out: &mut Vec<(LinkId, CanFrame)>) {
+        while let Some(e) = self.period.poll_event() {
+            match e {
+                ControllerEvent::Lost { silent_s, action } => {
+                    self.announcements.push(format!(
+                        "CAN: no controller command for {:.0} ms at t={:.3} s, failsafe {action:?}",
+                        silent_s * 1e3,
+                        self.now_s()
+                    ));
+                    if self.clock == ClockMode::Lockstep
+                        && self.period.answer_pending_with_failsafe().is_some()
+                    {
+                        self.stats.failsafe_commands += 1;
+                        self.send_command(out);
+                        self.finish_period(out);
+                    }
+                }
+                ControllerEvent::Back { outage_s } => self.announcements.push(format!(
+                    "CAN: controller back after {:.0} ms at t={:.3} s",
+                    outage_s * 1e3,
+                    self.now_s()
+                )),
+            }
+        }
+    }
+
+    /// Timers: heartbeat, measurement and controller timeouts; in the control-mode
+    /// failsafe (real time), the failsafe command for this period.
+    pub fn handle_timeout(&mut self, now_ns: u64, out: &mut Vec<(LinkId, CanFrame)>) {
         if !self.started {
             return;
         }
@@ -337,26 +482,30 @@ impl CanGateway {
             self.meas_lost = true;
         }
         self.transition(now_ns);
-        if self.failsafe.is_active() && self.clock == ClockMode::Realtime {
-            self.send_failsafe(out);
+        self.period.handle_timeout(now_ns);
+        self.controller_events(out);
+        if self.failsafe.is_active()
+            && self.clock == ClockMode::Realtime
+            && self.mode == Mode::Control
+        {
+            self.period.failsafe_command(&self.failsafe);
+            self.stats.failsafe_commands += 1;
+            self.send_command(out);
         }
     }
 
-    fn send_failsafe(&mut self, out: &mut Vec<CanFrame>) {
-        let mut u = std::mem::take(&mut self.u);
-        self.failsafe.command(&self.last_applied, &mut u);
-        self.send_command(&u, out);
-        self.u = u;
-        self.stats.failsafe_commands += 1;
-    }
-
-    fn send_command(&mut self, u: &[f64], out: &mut Vec<CanFrame>) {
+    /// The command frames of [`PeriodLoop::applied`] on the plant link.
+    fn send_command(&mut self, out: &mut Vec<(LinkId, CanFrame)>) {
+        if self.mode == Mode::Monitor {
+            return;
+        }
+        let applied = self.period.applied();
         for (b, &j) in self.u_index.iter().enumerate() {
-            self.u_bind[b] = u[j];
+            self.u_bind[b] = applied[j];
         }
         let mut frames = [CanFrame::data(ftc_can::CanId::Standard(0), &[]).expect("empty"); 8];
         let mut n = 0;
-        let strict = self.map.encode(&self.map.command, &self.u_bind, |f| {
+        let strict = self.map.encode_at(&self.map.command, &self.u_bind, self.step, |f| {
             if n < frames.len() {
                 frames[n] = f;
                 n += 1;
@@ -376,6 +525,9 @@ impl CanGateway {
                         vals[bind.dbc_signal] = bind.scale * self.u_bind[b] + bind.offset;
                     }
                 }
+                if let Some((si, v)) = self.map.step_value(mi, self.step).filter(|&(si, _)| si < 64) {
+                    vals[si] = v;
+                }
                 let (f, c) = m.encode_clamped(&vals[..m.signals.len().min(64)]);
                 self.stats.clamped_on_wire += c as u64;
                 if n < frames.len() {
@@ -384,15 +536,57 @@ impl CanGateway {
                 }
             }
         }
-        out.extend_from_slice(&frames[..n]);
-        self.last_applied.copy_from_slice(u);
+        out.extend(frames[..n].iter().map(|f| (LinkId::Plant, *f)));
         self.stats.commands_sent += 1;
     }
 
-    /// A frame from the bus; frames to send are appended to `out`.
-    pub fn handle_frame(&mut self, now_ns: u64, f: &CanFrame, out: &mut Vec<CanFrame>) {
+    fn forward(&mut self, to: LinkId, f: &CanFrame, out: &mut Vec<(LinkId, CanFrame)>) {
+        if self.mode == Mode::Augment {
+            out.push((to, *f));
+            self.stats.forwarded += 1;
+        }
+    }
+
+    fn bad_frame(&mut self, f: &CanFrame, why: &dyn std::fmt::Display) {
+        self.stats.bad_frames += 1;
+        if !self.logged_bad_frame {
+            self.logged_bad_frame = true;
+            let text = format!(
+                "CAN: dropped a frame the DBC cannot carry (id 0x{:X}, {} bytes{}): {why}; further ones only counted",
+                f.id().raw(),
+                f.len(),
+                if f.is_fd() { ", FD" } else { "" }
+            );
+            tracing::warn!(target: "ftc_gateway::can", "{text}");
+            self.announcements.push(text);
+        }
+    }
+
+    /// A frame from the bus (`from`: which link; in monitor both are taps of one bus);
+    /// frames to send are appended to `out`.
+    pub fn handle_frame(
+        &mut self,
+        now_ns: u64,
+        from: LinkId,
+        f: &CanFrame,
+        out: &mut Vec<(LinkId, CanFrame)>,
+    ) {
+        self.stats.fd_frames += f.is_fd() as u64;
         if f.kind() == FrameKind::Error {
             self.stats.error_frames += 1;
+            if !self.logged_error_frame {
+                self.logged_error_frame = true;
+                let text = format!(
+                    "CAN: error frame (class 0x{:X}) on the {from:?} link: counted and dropped; further ones only counted",
+                    f.id().raw()
+                );
+                tracing::warn!(target: "ftc_gateway::can", "{text}");
+                self.announcements.push(text);
+            }
+            return;
+        }
+        if self.mode == Mode::Augment && from == LinkId::Controller {
+            self.handle_controller_frame(now_ns, f, out);
             return;
         }
         match canopen::classify(f) {
@@ -407,11 +601,31 @@ impl CanGateway {
                     self.plant_stopped = true;
                 }
                 self.transition(now_ns);
+                self.forward(LinkId::Controller, f, out);
                 return;
             }
-            Classified::Heartbeat { .. } | Classified::Sync { .. } => return,
-            Classified::Malformed(_) => {
-                self.stats.bad_frames += 1;
+            Classified::Heartbeat { .. } => {
+                self.forward(LinkId::Controller, f, out);
+                return;
+            }
+            Classified::Sync { step, .. } => {
+                // monitor: another master paces the loop; follow its periods
+                if self.mode == Mode::Monitor && self.started {
+                    self.stats.syncs_seen += 1;
+                    let next = step.unwrap_or(self.step.wrapping_add(1));
+                    if self.awaiting_meas && next != self.step {
+                        self.stats.periods_missed += 1;
+                    }
+                    if next != self.step || !self.awaiting_meas {
+                        self.rx_mask = 0;
+                    }
+                    self.step = next;
+                    self.awaiting_meas = self.meas_step != Some(next);
+                }
+                return;
+            }
+            Classified::Malformed(why) => {
+                self.bad_frame(f, &why);
                 return;
             }
             Classified::Other => {}
@@ -420,8 +634,12 @@ impl CanGateway {
         let n = self.y_rx.len();
         match self.map.decode(&self.map.measurement, f, &mut vals[..n]) {
             Ok(Some(bit)) => {
-                if !self.awaiting {
-                    self.stats.unsolicited += 1;
+                self.forward(LinkId::Controller, f, out);
+                if !self.awaiting_meas {
+                    // in augment, the answer to a resend for a waiting controller
+                    if self.period.pending().is_none() {
+                        self.stats.unsolicited += 1;
+                    }
                     return;
                 }
                 let mi = self.map.db.index_of(f.id()).expect("decoded");
@@ -435,6 +653,10 @@ impl CanGateway {
                     self.stats.invalid_values += 1;
                     return;
                 }
+                if self.map.step_matches(f, self.step) == Some(false) {
+                    self.stats.wrong_step += 1;
+                    return;
+                }
                 for (b, bind) in self.map.measurement.bindings.iter().enumerate() {
                     if bind.message == mi {
                         self.y_rx[b] = vals[b];
@@ -442,57 +664,158 @@ impl CanGateway {
                 }
                 self.rx_mask |= bit;
                 if self.rx_mask == self.map.measurement.full_mask() {
-                    self.complete(now_ns, out);
+                    self.complete_measurement(now_ns, out);
                 }
             }
             Ok(None) => {
-                if !self.map.knows(f.id()) {
+                if self.mode == Mode::Monitor
+                    && self.handle_command_frame(now_ns, f, out).is_some()
+                {
+                    return;
+                }
+                if self.map.knows(f.id()) {
+                    self.forward(LinkId::Controller, f, out);
+                } else {
                     self.stats.unknown_ids += 1;
                 }
             }
-            Err(_) => self.stats.bad_frames += 1,
+            Err(e) => self.bad_frame(f, &e),
         }
     }
 
-    fn complete(&mut self, now_ns: u64, out: &mut Vec<CanFrame>) {
-        self.awaiting = false;
+    /// Augment: a frame from the controller's segment.
+    fn handle_controller_frame(
+        &mut self,
+        now_ns: u64,
+        f: &CanFrame,
+        out: &mut Vec<(LinkId, CanFrame)>,
+    ) {
+        match canopen::classify(f) {
+            // we are the plant segment's master; another SYNC would split its periods
+            Classified::Sync { .. } => return,
+            Classified::Heartbeat { .. } => {
+                self.forward(LinkId::Plant, f, out);
+                return;
+            }
+            Classified::Malformed(why) => {
+                self.bad_frame(f, &why);
+                return;
+            }
+            Classified::Other => {}
+        }
+        if self.handle_command_frame(now_ns, f, out).is_some() {
+            return;
+        }
+        if self.map.knows(f.id()) {
+            self.forward(LinkId::Plant, f, out);
+        } else {
+            self.stats.unknown_ids += 1;
+        }
+    }
+
+    /// A frame of the controller's command (augment, monitor): `None` if it is not one.
+    fn handle_command_frame(
+        &mut self,
+        now_ns: u64,
+        f: &CanFrame,
+        out: &mut Vec<(LinkId, CanFrame)>,
+    ) -> Option<()> {
+        let mut vals = [0.0f64; 64];
+        let n = self.u_rx.len();
+        match self.map.decode(&self.map.command, f, &mut vals[..n]) {
+            Ok(Some(bit)) => {
+                let mi = self.map.db.index_of(f.id()).expect("decoded");
+                for (b, bind) in self.map.command.bindings.iter().enumerate() {
+                    if bind.message == mi {
+                        if !vals[b].is_finite() {
+                            self.stats.invalid_values += 1;
+                            return Some(());
+                        }
+                        self.u_rx[b] = vals[b];
+                    }
+                }
+                if let Some(k) = self.map.step_near(f, self.step) {
+                    self.cmd_step = Some(k);
+                }
+                self.cmd_mask |= bit;
+                if self.cmd_mask == self.map.command.full_mask() {
+                    self.cmd_mask = 0;
+                    self.complete_command(now_ns, out);
+                }
+                Some(())
+            }
+            Ok(None) => None,
+            Err(e) => {
+                self.bad_frame(f, &e);
+                Some(())
+            }
+        }
+    }
+
+    /// A complete controller command: the baseline of the period its step signal names,
+    /// else of the open period (it follows measurement k and precedes SYNC k + 1, so its
+    /// key is the current step).
+    fn complete_command(&mut self, now_ns: u64, out: &mut Vec<(LinkId, CanFrame)>) {
+        let key = self.cmd_step.take().unwrap_or(self.step);
+        self.stats.controller_commands += 1;
+        for (b, &j) in self.u_index.iter().enumerate() {
+            self.u_plant[j] = self.u_rx[b];
+        }
+        let lost = self.failsafe.is_active();
+        let outcome = self
+            .period
+            .handle_command(now_ns, key as u64, &self.u_plant, lost);
+        self.sync_counts();
+        self.controller_events(out);
+        match outcome {
+            CommandOutcome::Stale | CommandOutcome::Early => {}
+            CommandOutcome::Completed => self.finish_period(out),
+            CommandOutcome::Command => {
+                self.send_command(out);
+                self.finish_period(out);
+            }
+        }
+    }
+
+    fn sync_counts(&mut self) {
+        let c = self.period.counts;
+        self.stats.baselines = c.baselines;
+        self.stats.stale_baselines = c.stale_baselines;
+        self.stats.saturated_commands = c.saturated_commands;
+    }
+
+    fn complete_measurement(&mut self, now_ns: u64, out: &mut Vec<(LinkId, CanFrame)>) {
+        self.awaiting_meas = false;
+        self.meas_step = Some(self.step);
         self.rx_mask = 0;
         self.meas_health.handle_data(now_ns);
         if self.meas_lost {
             self.meas_lost = false;
             self.transition(now_ns);
         }
+        let y = self.period.y_mut();
         for (b, &i) in self.y_index.iter().enumerate() {
-            self.y[i] = self.y_rx[b];
+            y[i] = self.y_rx[b];
         }
-        let now = SimTime(self.step as u64 * self.dt_ns);
-        let mut u = std::mem::take(&mut self.u);
-        self.law.step(now, &self.y, &mut u);
-        // safety last: the plant's limits, whatever the law says
-        let mut saturated = false;
-        for (v, (lo, hi)) in u.iter_mut().zip(&self.limits) {
-            let c = if v.is_finite() {
-                v.clamp(*lo, *hi)
-            } else {
-                0.0f64.clamp(*lo, *hi)
-            };
-            if c != *v {
-                saturated = true;
-            }
-            *v = c;
-        }
-        self.stats.saturated_commands += saturated as u64;
-        if self.failsafe.is_active() {
-            self.failsafe.command(&self.last_applied, &mut u);
-            self.stats.failsafe_commands += 1;
-        }
-        self.send_command(&u, out);
-        self.u = u;
         self.stats.measurements += 1;
-        self.law.signals(&mut self.ctrl);
-        if (self.stats.measurements - 1).is_multiple_of(self.publish_every)
-            && !self.est_index.is_empty()
-        {
+        let now = SimTime(self.step as u64 * self.dt_ns);
+        let fs = self.failsafe.is_active().then_some(&self.failsafe);
+        match self.period.handle_measurement(now, self.step as u64, fs) {
+            MeasurementOutcome::Command { failsafe } => {
+                self.stats.failsafe_commands += failsafe as u64;
+                self.send_command(out);
+                self.finish_period(out);
+            }
+            MeasurementOutcome::AwaitController => {}
+            MeasurementOutcome::Completed => self.finish_period(out),
+        }
+        self.sync_counts();
+    }
+
+    /// The period is complete: estimates on the bus, the loop row, the next step.
+    fn finish_period(&mut self, out: &mut Vec<(LinkId, CanFrame)>) {
+        self.period.signals(&mut self.ctrl);
+        if self.stats.periods.is_multiple_of(self.publish_every) && !self.est_index.is_empty() {
             for (b, idx) in self.est_index.iter().enumerate() {
                 self.est_bus[b] = idx.map(|i| self.ctrl[i]).unwrap_or(0.0);
             }
@@ -519,20 +842,29 @@ impl CanGateway {
                     }
                 }
                 let (f, _) = m.encode_clamped(&vals[..m.signals.len().min(64)]);
-                out.push(f);
+                out.push((LinkId::Plant, f));
+                if self.mode == Mode::Augment {
+                    out.push((LinkId::Controller, f));
+                }
                 self.stats.estimates_sent += 1;
             }
         }
+        self.stats.periods += 1;
         self.row.clear();
-        self.row.push(now.0 as f64 * 1e-9);
-        self.row.extend_from_slice(&self.y);
-        self.row.extend_from_slice(&self.last_applied);
+        self.row.push(self.step as f64 * self.dt_ns as f64 * 1e-9);
+        self.row.extend_from_slice(self.period.y());
+        self.row.extend_from_slice(self.period.baseline());
+        self.row.extend_from_slice(self.period.compensation());
+        self.row.extend_from_slice(self.period.applied());
         self.row.extend_from_slice(&self.ctrl);
-        self.row.push(self.failsafe.is_active() as u8 as f64);
+        self.row.push(self.in_failsafe() as u8 as f64);
         self.row
             .push((self.meas_health.state() == LinkState::Up) as u8 as f64);
         self.row_ready = true;
-        self.step += 1;
+        // monitor: the master's SYNC says which period comes next
+        if self.mode != Mode::Monitor {
+            self.step = self.step.wrapping_add(1);
+        }
     }
 }
 
@@ -565,6 +897,12 @@ pub struct CanRunReport {
     pub failsafe_entries: u64,
     /// Failsafe recoveries.
     pub failsafe_recoveries: u64,
+    /// Controller-side failsafe entries (augment).
+    pub controller_failsafe_entries: u64,
+    /// Controller-side recoveries.
+    pub controller_failsafe_recoveries: u64,
+    /// Controller's link counters (augment, monitor with a second tap).
+    pub controller_link_counters: Option<LinkCounters>,
     /// Link events.
     pub announcements: Vec<String>,
     /// Frames sent.
@@ -603,34 +941,54 @@ fn map_path(given: Option<&Path>, scenario: Option<&Path>, plant: &str) -> PathB
 /// Dispatch for `run`: `Some` when the plant link is a CAN link (the report is printed or
 /// written to `--summary` here, as the MAVLink report would be).
 pub fn dispatch(args: &RunArgs) -> Option<Result<CanRunReport>> {
-    let link = args.overrides.plant_link.clone().or_else(|| {
-        // the scenario's or config file's [gateway] table
-        let from_scenario = args
-            .scenario
-            .as_ref()
-            .and_then(|p| Scenario::load(p).ok())
-            .and_then(|s| s.gateway.clone())
-            .and_then(|t| {
-                t.get("plant_link")
-                    .and_then(|v| v.as_str())
-                    .map(String::from)
-            });
-        let from_config = args
-            .config
-            .as_ref()
-            .and_then(|p| std::fs::read_to_string(p).ok())
-            .and_then(|t| t.parse::<toml::Table>().ok())
-            .and_then(|t| {
-                t.get("plant_link")
-                    .and_then(|v| v.as_str())
-                    .map(String::from)
-            });
-        from_config.or(from_scenario)
-    })?;
-    if !is_can_link(&link) {
+    let link = plant_link_of(args);
+    if let Some(bus) = args.bus {
+        for (key, l) in [
+            ("plant_link", link.as_deref()),
+            ("controller_link", controller_link_of(args).as_deref()),
+        ] {
+            if let Err(e) = bus.check(key, l) {
+                return Some(Err(e));
+            }
+        }
+    }
+    if !is_can_link(&link?) {
         return None;
     }
     Some(run_blocking(args))
+}
+
+/// The controller's link string as given (command line, else config or scenario file).
+fn controller_link_of(args: &RunArgs) -> Option<String> {
+    args.overrides
+        .controller_link
+        .clone()
+        .or_else(|| table_key(args, "controller_link"))
+}
+
+/// `key` from the config file's or else the scenario's `[gateway]` table.
+fn table_key(args: &RunArgs, key: &str) -> Option<String> {
+    let from_scenario = args
+        .scenario
+        .as_ref()
+        .and_then(|p| Scenario::load(p).ok())
+        .and_then(|s| s.gateway.clone())
+        .and_then(|t| t.get(key).and_then(|v| v.as_str()).map(String::from));
+    let from_config = args
+        .config
+        .as_ref()
+        .and_then(|p| std::fs::read_to_string(p).ok())
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .and_then(|t| t.get(key).and_then(|v| v.as_str()).map(String::from));
+    from_config.or(from_scenario)
+}
+
+/// The plant's link string as given (command line, else config or scenario file).
+fn plant_link_of(args: &RunArgs) -> Option<String> {
+    args.overrides
+        .plant_link
+        .clone()
+        .or_else(|| table_key(args, "plant_link"))
 }
 
 /// `run` on CAN, on a fresh current-thread runtime.
@@ -640,6 +998,14 @@ pub fn run_blocking(args: &RunArgs) -> Result<CanRunReport> {
         .build()
         .context("starting the runtime")?;
     rt.block_on(run(args))
+}
+
+/// Receive on the controller's link, if there is one (else never).
+async fn recv_opt(link: &mut Option<CanLink>) -> std::io::Result<CanFrame> {
+    match link.as_mut() {
+        Some(l) => l.recv().await,
+        None => std::future::pending().await,
+    }
 }
 
 async fn shutdown_signal() {
@@ -740,17 +1106,17 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
     // a MAVLink signal map from a scenario's [gateway] table is not ours
     let given_map = cli.signal_map.clone().map(PathBuf::from);
     let cfg = file_cfg.overlay(cli).validate(&file, &base)?;
-    if cfg.mode != Mode::Control {
-        bail!(crate::hil::config::GatewayConfigError {
+    let controller_ep = match (&cfg.controller_link, cfg.mode) {
+        (Some(l), Mode::Augment | Mode::Monitor) => Some(CanEndpoint::parse(l)?),
+        (None, Mode::Augment) => bail!(crate::hil::config::GatewayConfigError {
             file: file.clone(),
-            key: "mode".into(),
-            message: format!(
-                "{:?} mode is not available on CAN yet (only control); use a MAVLink link",
-                cfg.mode
-            )
-            .to_lowercase(),
-        });
-    }
+            key: "controller_link".into(),
+            message: "augment mode on CAN needs the controller's segment (e.g. \
+                      --controller-link slcan:tcpin:127.0.0.1:0); the gateway joins it to the plant's"
+                .into(),
+        }),
+        _ => None,
+    };
     let ep = CanEndpoint::parse(&cfg.plant_link)?;
     let spec = plant.spec().clone();
     let map_file = map_path(given_map.as_deref(), args.scenario.as_deref(), &spec.name);
@@ -778,8 +1144,16 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
                 .into(),
         }),
     };
-    let law = crate::runtime::build_plant_loop(&gains, &dm, model.as_ref(), dt_s)
-        .with_context(|| format!("building the loop from {gains_source}"))?;
+    let law = match cfg.mode {
+        Mode::Control => Law::Control(
+            crate::runtime::build_plant_loop(&gains, &dm, model.as_ref(), dt_s)
+                .with_context(|| format!("building the loop from {gains_source}"))?,
+        ),
+        Mode::Augment | Mode::Monitor => Law::Fe(Box::new(
+            crate::runtime::AugmentLoop::new(&gains, &dm, model.spec(), dt_s)
+                .with_context(|| format!("building the observer from {gains_source}"))?,
+        )),
+    };
     let neutral: Vec<f64> = spec
         .inputs
         .iter()
@@ -791,21 +1165,36 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
     let emulator_node = map.nodes.emulator;
     let hb_period = Duration::from_millis(map.nodes.heartbeat_ms);
     let mut core = CanGateway::new(
-        map,
+        CanSetup {
+            map,
+            law,
+            mode: cfg.mode,
+            clock: cfg.clock,
+            dt_ns,
+            timeout_periods: cfg.timeout_periods,
+            action: cfg.failsafe,
+            neutral,
+            publish_every: 10,
+        },
         &spec,
-        law,
-        dt_ns,
-        cfg.clock,
-        cfg.timeout_periods,
-        cfg.failsafe,
-        neutral,
-        10,
     )?;
     let mut link = CanLink::open(&ep, bitrate)
         .await
         .with_context(|| format!("opening the CAN link {}", cfg.plant_link))?;
+    let mut controller = match &controller_ep {
+        Some(ep) => Some(CanLink::open(ep, bitrate).await.with_context(|| {
+            format!(
+                "opening the controller's CAN link {}",
+                cfg.controller_link.as_deref().unwrap_or("")
+            )
+        })?),
+        None => None,
+    };
     if let Some(path) = &args.ready_file {
-        let txt = serde_json::json!({ "plant": link.local_addr().map(|a| a.to_string()) });
+        let txt = serde_json::json!({
+            "plant": link.local_addr().map(|a| a.to_string()),
+            "controller": controller.as_ref().and_then(|l| l.local_addr()).map(|a| a.to_string()),
+        });
         std::fs::write(path, txt.to_string())
             .with_context(|| format!("writing {}", path.display()))?;
     }
@@ -834,10 +1223,10 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
     tokio::pin!(shutdown);
     let t0 = Instant::now();
     let now_ns = || t0.elapsed().as_nanos() as u64;
-    let mut out: Vec<CanFrame> = Vec::with_capacity(32);
+    let mut out: Vec<(LinkId, CanFrame)> = Vec::with_capacity(32);
     let mut sent = 0u64;
     let mut rows = 0u64;
-    out.push(canopen::heartbeat(node, NmtState::BootUp));
+    out.push((LinkId::Plant, canopen::heartbeat(node, NmtState::BootUp)));
     let mut next_hb = Instant::now();
     let mut last_sync = Instant::now();
     let mut last_data = Instant::now();
@@ -849,7 +1238,7 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
     let exit: String;
     loop {
         if Instant::now() >= next_hb {
-            out.push(canopen::heartbeat(node, NmtState::Operational));
+            out.push((LinkId::Plant, canopen::heartbeat(node, NmtState::Operational)));
             next_hb += hb_period;
             if next_hb < Instant::now() {
                 next_hb = Instant::now() + hb_period;
@@ -867,13 +1256,28 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
             core.poll_sync(None, &mut out);
             last_sync = Instant::now();
         }
-        for f in out.drain(..) {
-            if link.send(&f).await.context("sending on the CAN link")? {
-                sent += 1;
-                if let Some(l) = log.as_mut() {
-                    l.write(unix_us_now(), &f)
-                        .context("writing the candump log")?;
+        for (to, f) in out.drain(..) {
+            match (to, controller.as_mut()) {
+                (LinkId::Plant, _) => {
+                    if link.send(&f).await.context("sending on the CAN link")? {
+                        sent += 1;
+                        if let Some(l) = log.as_mut() {
+                            l.write(unix_us_now(), &f)
+                                .context("writing the candump log")?;
+                        }
+                    }
                 }
+                (LinkId::Controller, Some(c)) => {
+                    // nobody on the controller's segment yet: the frame is lost, as on a bus
+                    if c
+                        .send(&f)
+                        .await
+                        .context("sending on the controller's CAN link")?
+                    {
+                        sent += 1;
+                    }
+                }
+                (LinkId::Controller, None) => {}
             }
         }
         while let Some(row) = core.take_row() {
@@ -911,6 +1315,11 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
                 next_hb
             },
         );
+        // the core's own deadlines (measurement, controller timeouts), to the ms
+        let wake = match core.poll_timeout() {
+            Some(ns) => wake.min(t0 + Duration::from_nanos(ns)),
+            None => wake,
+        };
         let realtime = started && cfg.clock == ClockMode::Realtime;
         tokio::select! {
             biased;
@@ -928,7 +1337,19 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
                 if let Some(l) = log.as_mut() {
                     l.write(unix_us_now(), &f).context("writing the candump log")?;
                 }
-                core.handle_frame(now_ns(), &f, &mut out);
+                core.handle_frame(now_ns(), LinkId::Plant, &f, &mut out);
+            }
+            r = recv_opt(&mut controller) => {
+                match r {
+                    Ok(f) => core.handle_frame(now_ns(), LinkId::Controller, &f, &mut out),
+                    // the controller went away: its silence is the controller failsafe's
+                    // business; keep the plant's loop running
+                    Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
+                        controller = None;
+                        core.announcements.push("CAN: the controller's link closed".into());
+                    }
+                    Err(e) => return Err(e).context("receiving on the controller's CAN link"),
+                }
             }
             _ = ticker.tick(), if realtime => {
                 core.handle_timeout(now_ns(), &mut out);
@@ -953,8 +1374,10 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
         w.flush().context("flushing the loop CSV")?;
     }
     let (fe, fr) = core.failsafe_counts();
+    let (ce, cr) = core.controller_failsafe_counts();
     let s = core.stats;
     let lc = link.counters;
+    let clc = controller.as_ref().map(|c| c.counters);
     Ok(CanRunReport {
         bus: "can",
         mode: cfg.mode,
@@ -968,11 +1391,18 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
         link_counters: lc,
         frames_dropped: s.unknown_ids
             + s.bad_frames
+            + s.error_frames
             + s.invalid_values
             + s.unsolicited
-            + lc.rx_malformed,
+            + s.wrong_step
+            + s.stale_baselines
+            + lc.rx_malformed
+            + clc.map(|c| c.rx_malformed).unwrap_or(0),
         failsafe_entries: fe,
         failsafe_recoveries: fr,
+        controller_failsafe_entries: ce,
+        controller_failsafe_recoveries: cr,
+        controller_link_counters: clc,
         announcements: core.announcements.clone(),
         frames_sent: sent,
         candump: args.tlog.clone(),
@@ -993,9 +1423,12 @@ impl CanRunReport {
             measurements: s.measurements,
             commands_sent: s.commands_sent,
             duplicates: s.sync_resends,
-            stale: s.unsolicited + s.periods_missed,
+            stale: s.unsolicited + s.periods_missed + s.wrong_step,
             invalid_values: s.invalid_values,
             wrong_source: 0,
+            baselines: s.baselines,
+            stale_baselines: s.stale_baselines,
+            forwarded: s.forwarded,
             published: s.estimates_sent,
             saturated_commands: s.saturated_commands,
             failsafe_commands: s.failsafe_commands,
@@ -1011,13 +1444,16 @@ impl CanRunReport {
         };
         let mut announcements = self.announcements;
         announcements.push(format!(
-            "CAN {}: map {}, {} SYNC sent ({} resent), {} emulator heartbeats, {} error frames, {} malformed SLCAN lines, {} commands clamped on the wire, candump {}",
+            "CAN {}: map {}, {} SYNC sent ({} resent, {} seen), {} emulator heartbeats, {} error frames, {} FD frames, {} frames of a wrong step, {} malformed SLCAN lines, {} commands clamped on the wire, candump {}",
             self.link,
             self.signal_map.display(),
             s.syncs_sent,
             s.sync_resends,
+            s.syncs_seen,
             s.heartbeats,
             s.error_frames,
+            s.fd_frames,
+            s.wrong_step,
             lc.rx_malformed,
             s.clamped_on_wire,
             self.candump
@@ -1034,12 +1470,16 @@ impl CanRunReport {
             steps: self.steps,
             stats,
             rx_plant: rx,
-            rx_controller: None,
+            rx_controller: self.controller_link_counters.map(|c| bus::codec::RxCounters {
+                frames: c.rx_frames,
+                junk_bytes: c.rx_malformed,
+                ..Default::default()
+            }),
             frames_dropped: self.frames_dropped,
             failsafe_entries: self.failsafe_entries,
             failsafe_recoveries: self.failsafe_recoveries,
-            controller_failsafe_entries: 0,
-            controller_failsafe_recoveries: 0,
+            controller_failsafe_entries: self.controller_failsafe_entries,
+            controller_failsafe_recoveries: self.controller_failsafe_recoveries,
             latency: empty,
             work: empty,
             deadline: None,

@@ -60,6 +60,71 @@ pub struct RunArgs {
     pub max_steps: Option<u64>,
     /// Stop after this long without plant data, once data has flowed.
     pub idle_exit_s: Option<f64>,
+    /// The bus the links must be on (`--bus`); `None`: whatever the link strings say.
+    pub bus: Option<Bus>,
+}
+
+/// The two buses. The link string alone selects one (`slcan:…`, `socketcan:…` are CAN,
+/// everything else MAVLink), so `--bus` is a check, not a switch: a scenario's
+/// `[gateway]` table or a config file can carry the link, and `--bus can` then makes
+/// sure it is a CAN one instead of silently running MAVLink.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Bus {
+    /// MAVLink 2 over UDP, TCP or serial.
+    Mavlink,
+    /// CAN over SocketCAN or SLCAN.
+    Can,
+}
+
+impl Bus {
+    /// Parse `mavlink` or `can`.
+    pub fn parse(s: &str) -> Option<Bus> {
+        match s {
+            "mavlink" => Some(Bus::Mavlink),
+            "can" => Some(Bus::Can),
+            _ => None,
+        }
+    }
+
+    /// The bus a link string selects.
+    pub fn of_link(link: &str) -> Bus {
+        if super::run_can::is_can_link(link) {
+            Bus::Can
+        } else {
+            Bus::Mavlink
+        }
+    }
+
+    /// Check that `link` (the value of `key`) is on this bus.
+    pub fn check(self, key: &str, link: Option<&str>) -> Result<()> {
+        let name = |b: Bus| if b == Bus::Can { "can" } else { "mavlink" };
+        match link {
+            Some(l) if Bus::of_link(l) != self => bail!(crate::hil::config::GatewayConfigError {
+                file: PathBuf::from("<command line>"),
+                key: key.into(),
+                message: format!(
+                    "`{l}` is a {} link, but --bus is {}{}",
+                    name(Bus::of_link(l)),
+                    name(self),
+                    if self == Bus::Can {
+                        " (CAN links: slcan:tcpin:HOST:PORT, slcan:tcpout:HOST:PORT, slcan:serial:PATH:BAUD, slcan:pty:LINK, socketcan:IFACE, socketcanfd:IFACE)"
+                    } else {
+                        ""
+                    }
+                ),
+            }),
+            None if self == Bus::Can && key == "plant_link" => {
+                bail!(crate::hil::config::GatewayConfigError {
+                    file: PathBuf::from("<command line>"),
+                    key: key.into(),
+                    message: "--bus can needs a CAN --plant-link (slcan:…, socketcan:IFACE)"
+                        .into(),
+                })
+            }
+            _ => Ok(()),
+        }
+    }
 }
 
 /// The plant, period and settings `run` ends up with.

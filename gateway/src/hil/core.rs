@@ -27,15 +27,15 @@
 
 use super::config::{ClockMode, GatewayConfig, Mode};
 use super::failsafe::{Failsafe, Transition};
+pub use super::period::Law;
+use super::period::{CommandOutcome, ControllerEvent, MeasurementOutcome, PeriodLoop};
 use super::threshold::{Crossing, Threshold};
-use crate::runtime::AugmentLoop;
 use bus::clock::{LockstepClock, Tick};
 use bus::codec::{Encoder, Frame, MAX_FRAME};
 use bus::common::*;
 use bus::health::{HeartbeatWatch, LinkHealth, LinkState};
 use bus::mavlink::Message;
 use bus::signal_map::{CommandMeta, ResolvedMap};
-use plants::plant::Controller;
 use plants::spec::PlantSpec;
 use plants::time::SimTime;
 use serde::Serialize;
@@ -61,14 +61,6 @@ pub struct Outgoing {
     pub buf: [u8; MAX_FRAME],
     /// Whether it is an actuator command (for latency statistics).
     pub is_command: bool,
-}
-
-/// The law the gateway runs.
-pub enum Law {
-    /// Control mode: the FE/FTC loop.
-    Control(Box<dyn Controller>),
-    /// Augment/monitor: the observer driven by the applied command.
-    Fe(Box<AugmentLoop>),
 }
 
 /// What the core counted.
@@ -128,9 +120,8 @@ pub struct CoreSetup {
 pub struct GatewayCore {
     cfg: GatewayConfig,
     map: ResolvedMap,
-    limits: Vec<(f64, f64)>,
     dt_ns: u64,
-    law: Law,
+    period: PeriodLoop,
     signal_names: Vec<String>,
     est: Vec<f64>,
     publish: Vec<(usize, CharArrayName)>,
@@ -139,26 +130,16 @@ pub struct GatewayCore {
     enc: Encoder,
     outbox: VecDeque<Outgoing>,
     clock: LockstepClock,
-    y: Vec<f64>,
-    u: Vec<f64>,
-    u_base: Vec<f64>,
-    comp: Vec<f64>,
-    last_applied: Vec<f64>,
+    /// Scratch for decoding a controller's command.
+    u_rx: Vec<f64>,
     last_time_usec: u64,
-    pending: Option<u64>,
     answered: bool,
     last_meas: Vec<u8>,
-    /// Monitor: a controller command that overtook its measurement (the two links are
-    /// separate sockets, so their frames can arrive in either order), kept for it.
-    early_time_usec: Option<u64>,
-    early_u: Vec<f64>,
     cmd_msg: MavMessage,
     plant_data: LinkHealth,
-    controller_data: LinkHealth,
     plant_hb: HeartbeatWatch,
     controller_hb: HeartbeatWatch,
     plant_failsafe: Failsafe,
-    controller_failsafe: Failsafe,
     next_heartbeat_ns: u64,
     next_failsafe_ns: u64,
     hil_warned: bool,
@@ -177,10 +158,7 @@ impl GatewayCore {
     pub fn new(s: CoreSetup) -> GatewayCore {
         let m = s.spec.inputs.len();
         let p = s.spec.outputs.len();
-        let signal_names = match &s.law {
-            Law::Control(c) => c.signal_names(),
-            Law::Fe(f) => f.signal_names().to_vec(),
-        };
+        let signal_names = s.law.signal_names();
         let (mut xi, mut fi) = (0, 0);
         let publish = signal_names
             .iter()
@@ -222,23 +200,20 @@ impl GatewayCore {
             .map(|i| s.cfg.neutral.get(&i.name).copied().unwrap_or(0.0))
             .collect();
         let timeout = (s.cfg.timeout_periods as u64 * s.dt_ns).max(20_000_000);
-        let limits = s
-            .spec
-            .inputs
-            .iter()
-            .map(|i| {
-                (
-                    i.min.unwrap_or(f64::NEG_INFINITY),
-                    i.max.unwrap_or(f64::INFINITY),
-                )
-            })
-            .collect();
+        let period = PeriodLoop::new(
+            s.cfg.mode,
+            s.cfg.clock,
+            s.law,
+            &s.spec,
+            s.cfg.failsafe,
+            neutral.clone(),
+            timeout,
+        );
         let nsig = signal_names.len();
         let ncols = 1 + p + 3 * m + nsig + 2;
         GatewayCore {
-            limits,
             dt_ns: s.dt_ns,
-            law: s.law,
+            period,
             est: vec![0.0; nsig],
             signal_names,
             publish,
@@ -247,24 +222,15 @@ impl GatewayCore {
             enc: s.encoder,
             outbox: VecDeque::with_capacity(256),
             clock: LockstepClock::new(),
-            y: vec![f64::NAN; p],
-            u: vec![0.0; m],
-            u_base: vec![0.0; m],
-            comp: vec![0.0; m],
-            last_applied: vec![0.0; m],
+            u_rx: vec![0.0; m],
             last_time_usec: 0,
-            pending: None,
             answered: false,
             last_meas: Vec::with_capacity(MAX_FRAME),
-            early_time_usec: None,
-            early_u: vec![0.0; m],
             cmd_msg: bus::signal_map::MessageKind::HilActuatorControls.empty(),
             plant_data: LinkHealth::new(timeout),
-            controller_data: LinkHealth::new(timeout),
             plant_hb: HeartbeatWatch::new(1_000_000_000, 5),
             controller_hb: HeartbeatWatch::new(1_000_000_000, 5),
-            plant_failsafe: Failsafe::new(s.cfg.failsafe, neutral.clone()),
-            controller_failsafe: Failsafe::new(s.cfg.failsafe, neutral),
+            plant_failsafe: Failsafe::new(s.cfg.failsafe, neutral),
             next_heartbeat_ns: 0,
             next_failsafe_ns: u64::MAX,
             hil_warned: false,
@@ -297,17 +263,18 @@ impl GatewayCore {
 
     /// Failsafe counters: (plant entries, plant recoveries, controller entries, recoveries).
     pub fn failsafe_counts(&self) -> (u64, u64, u64, u64) {
+        let (ce, cr) = self.period.counts.controller_failsafe;
         (
             self.plant_failsafe.entries,
             self.plant_failsafe.recoveries,
-            self.controller_failsafe.entries,
-            self.controller_failsafe.recoveries,
+            ce,
+            cr,
         )
     }
 
     /// Whether a failsafe is active now.
     pub fn in_failsafe(&self) -> bool {
-        self.plant_failsafe.is_active() || self.controller_failsafe.is_active()
+        self.plant_failsafe.is_active() || self.period.controller_failsafe_active()
     }
 
     /// The plant's heartbeat, if seen.
@@ -345,10 +312,7 @@ impl GatewayCore {
     /// When to call [`GatewayCore::handle_timeout`] next (monotonic ns).
     pub fn poll_timeout(&self) -> u64 {
         let mut t = self.next_heartbeat_ns.min(self.next_failsafe_ns);
-        for d in [
-            self.plant_data.poll_timeout(),
-            self.controller_data.poll_timeout(),
-        ]
+        for d in [self.plant_data.poll_timeout(), self.period.poll_timeout()]
         .into_iter()
         .flatten()
         {
@@ -440,11 +404,8 @@ impl GatewayCore {
         if let Some(e) = self.plant_data.poll(now_ns) {
             self.plant_event(e, now_ns, ts);
         }
-        if self.cfg.mode == Mode::Augment {
-            if let Some(e) = self.controller_data.poll(now_ns) {
-                self.controller_event(e, ts);
-            }
-        }
+        self.period.handle_timeout(now_ns);
+        self.controller_events(ts);
         for e in [self.plant_hb.poll(now_ns), self.controller_hb.poll(now_ns)]
             .into_iter()
             .flatten()
@@ -465,11 +426,9 @@ impl GatewayCore {
             && now_ns >= self.next_failsafe_ns
         {
             // Keep commanding the failsafe value at the control rate.
-            let mut u = std::mem::take(&mut self.u);
-            self.plant_failsafe.command(&self.last_applied, &mut u);
+            self.period.failsafe_command(&self.plant_failsafe);
             self.last_time_usec += self.dt_ns / 1000;
-            self.send_command(self.last_time_usec, &u, ts, true);
-            self.u = u;
+            self.send_command(self.last_time_usec, ts, true);
             self.next_failsafe_ns = now_ns + self.dt_ns;
         }
     }
@@ -503,23 +462,34 @@ impl GatewayCore {
         }
     }
 
-    fn controller_event(&mut self, e: bus::health::HealthEvent, ts: u64) {
-        match self.controller_failsafe.handle_event(e) {
-            Some(Transition::Entered { silent_s }) => self.announce(
-                MavSeverity::MAV_SEVERITY_CRITICAL,
-                &format!(
-                    "FTC: no controller command for {:.0} ms, failsafe {:?}",
-                    silent_s * 1e3,
-                    self.controller_failsafe.action()
+    /// Announce the controller's liveness changes; in lockstep, a period left waiting by
+    /// a controller just declared lost is answered with the failsafe command at once (the
+    /// emulator waits for that answer).
+    fn controller_events(&mut self, ts: u64) {
+        while let Some(e) = self.period.poll_event() {
+            match e {
+                ControllerEvent::Lost { silent_s, action } => {
+                    self.announce(
+                        MavSeverity::MAV_SEVERITY_CRITICAL,
+                        &format!(
+                            "FTC: no controller command for {:.0} ms, failsafe {action:?}",
+                            silent_s * 1e3,
+                        ),
+                        ts,
+                    );
+                    if self.cfg.clock == ClockMode::Lockstep {
+                        if let Some(t) = self.period.answer_pending_with_failsafe() {
+                            self.send_command(t, ts, true);
+                            self.complete_period(ts);
+                        }
+                    }
+                }
+                ControllerEvent::Back { outage_s } => self.announce(
+                    MavSeverity::MAV_SEVERITY_NOTICE,
+                    &format!("FTC: controller back after {:.0} ms", outage_s * 1e3),
+                    ts,
                 ),
-                ts,
-            ),
-            Some(Transition::Left { outage_s }) => self.announce(
-                MavSeverity::MAV_SEVERITY_NOTICE,
-                &format!("FTC: controller back after {:.0} ms", outage_s * 1e3),
-                ts,
-            ),
-            None => {}
+            }
         }
     }
 
@@ -532,18 +502,10 @@ impl GatewayCore {
     }
 
     /// Clamp to the plant's limits, check the plant may receive HIL commands, queue.
-    fn send_command(&mut self, time_usec: u64, u: &[f64], ts: u64, failsafe: bool) {
-        let mut sat = false;
-        for ((a, &v), &(lo, hi)) in self.last_applied.iter_mut().zip(u).zip(&self.limits) {
-            let c = if v.is_finite() {
-                v.clamp(lo, hi)
-            } else {
-                0.0_f64.clamp(lo, hi)
-            };
-            sat |= c != v;
-            *a = c;
-        }
-        self.stats.saturated_commands += sat as u64;
+    /// Queue the period's command ([`PeriodLoop::applied`], clamped there), if the plant
+    /// may receive HIL commands.
+    fn send_command(&mut self, time_usec: u64, ts: u64, failsafe: bool) {
+        self.sync_counts();
         if self.cfg.mode == Mode::Monitor {
             return;
         }
@@ -568,9 +530,9 @@ impl GatewayCore {
             lockstep: self.cfg.clock == ClockMode::Lockstep,
             mode,
         };
-        let applied = std::mem::take(&mut self.last_applied);
-        self.map.command.encode(meta, &applied, &mut self.cmd_msg);
-        self.last_applied = applied;
+        self.map
+            .command
+            .encode(meta, self.period.applied(), &mut self.cmd_msg);
         let msg = std::mem::replace(&mut self.cmd_msg, MavMessage::HEARTBEAT(Default::default()));
         self.queue(LinkId::Plant, &msg, ts, true);
         self.cmd_msg = msg;
@@ -579,11 +541,17 @@ impl GatewayCore {
         self.answered = true;
     }
 
+    /// The period's counters, mirrored into the stats the report shows.
+    fn sync_counts(&mut self) {
+        let c = self.period.counts;
+        self.stats.baselines = c.baselines;
+        self.stats.stale_baselines = c.stale_baselines;
+        self.stats.saturated_commands = c.saturated_commands;
+    }
+
     fn complete_period(&mut self, ts: u64) {
-        match &self.law {
-            Law::Control(c) => c.signals(&mut self.est),
-            Law::Fe(f) => f.signals(&mut self.est),
-        }
+        self.sync_counts();
+        self.period.signals(&mut self.est);
         for i in 0..self.thresholds.len() {
             let v = self.est[self.thresholds[i].index];
             if let Some(c) = self.thresholds[i].update(v) {
@@ -628,10 +596,10 @@ impl GatewayCore {
         }
         self.row.clear();
         self.row.push(self.clock.now_ns() as f64 * 1e-9);
-        self.row.extend_from_slice(&self.y);
-        self.row.extend_from_slice(&self.u_base);
-        self.row.extend_from_slice(&self.comp);
-        self.row.extend_from_slice(&self.last_applied);
+        self.row.extend_from_slice(self.period.y());
+        self.row.extend_from_slice(self.period.baseline());
+        self.row.extend_from_slice(self.period.compensation());
+        self.row.extend_from_slice(self.period.applied());
         self.row.extend_from_slice(&self.est);
         self.row.push(self.in_failsafe() as u8 as f64);
         self.row
@@ -687,7 +655,7 @@ impl GatewayCore {
     }
 
     fn handle_measurement(&mut self, now_ns: u64, raw: &[u8], msg: &MavMessage, ts: u64) {
-        let time_usec = match self.map.measurement.decode(msg, &mut self.y) {
+        let time_usec = match self.map.measurement.decode(msg, self.period.y_mut()) {
             Ok(t) => t,
             Err(bus::signal_map::ValueError::WrongMessage { .. }) => {
                 self.forward(LinkId::Controller, raw);
@@ -706,7 +674,7 @@ impl GatewayCore {
             Tick::Repeated if self.stats.measurements > 0 => {
                 self.stats.duplicates += 1;
                 self.plant_data.handle_data(now_ns);
-                if self.cfg.mode == Mode::Control || self.pending.is_none() {
+                if self.cfg.mode == Mode::Control || self.period.pending().is_none() {
                     if self.answered && self.cfg.mode != Mode::Monitor {
                         let msg = std::mem::replace(
                             &mut self.cmd_msg,
@@ -731,69 +699,21 @@ impl GatewayCore {
         self.last_time_usec = time_usec;
         self.answered = false;
         let now = SimTime(self.clock.now_ns());
-        match self.cfg.mode {
-            Mode::Control => {
-                let mut u = std::mem::take(&mut self.u);
-                if let Law::Control(c) = &mut self.law {
-                    c.step(now, &self.y, &mut u);
-                }
-                self.u_base.fill(0.0);
-                self.comp.fill(0.0);
-                self.send_command(time_usec, &u, ts, false);
-                self.u = u;
+        let fs = self.plant_failsafe.is_active().then_some(&self.plant_failsafe);
+        match self.period.handle_measurement(now, time_usec, fs) {
+            MeasurementOutcome::Command { failsafe } => {
+                self.send_command(time_usec, ts, failsafe);
                 self.complete_period(ts);
             }
-            Mode::Augment | Mode::Monitor => {
-                // An unanswered period (real time): the plant kept the last command.
-                if self.pending.take().is_some() {
-                    if let Law::Fe(f) = &mut self.law {
-                        f.handle_applied(&self.last_applied);
-                    }
-                }
-                if let Law::Fe(f) = &mut self.law {
-                    f.handle_measurement(&self.y);
-                }
-                if self.cfg.mode == Mode::Augment && self.controller_failsafe.is_active() {
-                    let mut u = std::mem::take(&mut self.u);
-                    self.controller_failsafe.command(&self.last_applied, &mut u);
-                    self.comp.fill(0.0);
-                    self.u_base.copy_from_slice(&u);
-                    self.send_command(time_usec, &u, ts, true);
-                    self.u = u;
-                    self.apply_and_complete(ts);
-                    return;
-                }
-                self.pending = Some(time_usec);
+            MeasurementOutcome::AwaitController => {
                 if self.cfg.mode == Mode::Augment {
                     self.last_meas.clear();
                     self.last_meas.extend_from_slice(raw);
                     self.queue_raw(LinkId::Controller, raw);
                 }
-                if self.cfg.mode == Mode::Monitor && self.early_time_usec == Some(time_usec) {
-                    self.early_time_usec = None;
-                    self.take_baseline(now_ns, ts);
-                    self.last_applied.copy_from_slice(&self.early_u);
-                    self.u_base.copy_from_slice(&self.early_u);
-                    self.apply_and_complete(ts);
-                }
             }
+            MeasurementOutcome::Completed => self.complete_period(ts),
         }
-    }
-
-    fn take_baseline(&mut self, now_ns: u64, ts: u64) {
-        self.stats.baselines += 1;
-        self.controller_data.handle_data(now_ns);
-        if let Some(e) = self.controller_data.poll(now_ns) {
-            self.controller_event(e, ts);
-        }
-    }
-
-    fn apply_and_complete(&mut self, ts: u64) {
-        if let Law::Fe(f) = &mut self.law {
-            f.handle_applied(&self.last_applied);
-        }
-        self.pending = None;
-        self.complete_period(ts);
     }
 
     /// A message from the controller link (augment, monitor).
@@ -819,60 +739,26 @@ impl GatewayCore {
                 self.forward(LinkId::Plant, raw);
             }
             MavMessage::HIL_ACTUATOR_CONTROLS(_) => {
-                let mut ub = std::mem::take(&mut self.u_base);
-                let meta = match self.map.command.decode(msg, &mut ub) {
+                let meta = match self.map.command.decode(msg, &mut self.u_rx) {
                     Ok(m) => m,
                     Err(_) => {
-                        self.u_base = ub;
                         self.stats.invalid_values += 1;
                         return;
                     }
                 };
-                let matches = match self.pending {
-                    Some(t) => self.cfg.clock == ClockMode::Realtime || meta.time_usec == t,
-                    None => false,
-                };
-                if !matches {
-                    // Monitor in lockstep: a command for a period whose measurement has not
-                    // come in yet waits for it (one slot; a newer one replaces it).
-                    let ahead =
-                        self.stats.measurements == 0 || meta.time_usec > self.last_time_usec;
-                    if self.cfg.mode == Mode::Monitor
-                        && self.cfg.clock == ClockMode::Lockstep
-                        && ahead
-                    {
-                        if self.early_time_usec.is_some() {
-                            self.stats.stale_baselines += 1;
-                        }
-                        self.early_time_usec = Some(meta.time_usec);
-                        self.early_u.copy_from_slice(&ub);
-                    } else {
-                        self.stats.stale_baselines += 1;
+                let lost = self.plant_failsafe.is_active();
+                let outcome = self
+                    .period
+                    .handle_command(now_ns, meta.time_usec, &self.u_rx, lost);
+                self.controller_events(ts);
+                match outcome {
+                    CommandOutcome::Stale | CommandOutcome::Early => self.sync_counts(),
+                    CommandOutcome::Completed => self.complete_period(ts),
+                    CommandOutcome::Command => {
+                        self.send_command(meta.time_usec, ts, false);
+                        self.complete_period(ts);
                     }
-                    self.u_base = ub;
-                    return;
                 }
-                self.take_baseline(now_ns, ts);
-                if self.cfg.mode == Mode::Monitor {
-                    self.last_applied.copy_from_slice(&ub);
-                    self.u_base = ub;
-                    self.apply_and_complete(ts);
-                    return;
-                }
-                // Measurements lost: the estimate is stale, pass the baseline through.
-                if self.plant_failsafe.is_active() {
-                    self.comp.fill(0.0);
-                } else if let Law::Fe(f) = &self.law {
-                    f.compensation(&mut self.comp);
-                }
-                let mut u = std::mem::take(&mut self.u);
-                for ((a, b), c) in u.iter_mut().zip(&ub).zip(&self.comp) {
-                    *a = b + c;
-                }
-                self.u_base = ub;
-                self.send_command(meta.time_usec, &u, ts, false);
-                self.u = u;
-                self.apply_and_complete(ts);
             }
             _ => self.forward(LinkId::Plant, raw),
         }
@@ -888,6 +774,7 @@ mod tests {
     use super::*;
     use crate::hil::config::GatewayFile;
     use bus::codec::{FrameParser, Framing};
+    use plants::plant::Controller;
     use std::path::Path;
     use std::sync::atomic::{AtomicU64, Ordering};
     use std::sync::Arc;
