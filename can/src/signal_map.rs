@@ -382,9 +382,17 @@ impl CanSignalMap {
             };
             let sig = &db.messages[mi].signals[si];
             if used.iter().any(|(m, s, _)| *m == mi && *s == si) {
-                return Err(invalid(key, &needle, format!("{name} is also bound to a plant signal")));
+                return Err(invalid(
+                    key,
+                    &needle,
+                    format!("{name} is also bound to a plant signal"),
+                ));
             }
-            if sig.kind != crate::dbc::ValueKind::Unsigned || sig.size > 32 || sig.factor != 1.0 || sig.offset != 0.0 {
+            if sig.kind != crate::dbc::ValueKind::Unsigned
+                || sig.size > 32
+                || sig.factor != 1.0
+                || sig.offset != 0.0
+            {
                 return Err(invalid(
                     key,
                     &needle,
@@ -392,7 +400,11 @@ impl CanSignalMap {
                 ));
             }
             if step_signal[mi].replace(si).is_some() {
-                return Err(invalid(key, &needle, format!("message {} has two step signals", db.messages[mi].name)));
+                return Err(invalid(
+                    key,
+                    &needle,
+                    format!("message {} has two step signals", db.messages[mi].name),
+                ));
             }
         }
         let estimate = dirs.pop().expect("3");
@@ -485,7 +497,10 @@ impl CanSignalMap {
     /// message has one (for encoders that fill the signal values themselves).
     pub fn step_value(&self, mi: usize, step: u32) -> Option<(usize, f64)> {
         let si = self.step_signal.get(mi).copied().flatten()?;
-        Some((si, step_mod(step, self.db.messages[mi].signals[si].size) as f64))
+        Some((
+            si,
+            step_mod(step, self.db.messages[mi].signals[si].size) as f64,
+        ))
     }
 
     /// Whether `f` is tagged with `step` (mod 2^size): `None` when its message has no step

@@ -349,9 +349,10 @@ impl RunCli {
         };
         let bus = match self.bus.as_deref() {
             None => None,
-            Some(b) => Some(app::run_cmd::Bus::parse(b).ok_or_else(|| {
-                bad("--bus", format!("`{b}` is not mavlink or can"))
-            })?),
+            Some(b) => Some(
+                app::run_cmd::Bus::parse(b)
+                    .ok_or_else(|| bad("--bus", format!("`{b}` is not mavlink or can")))?,
+            ),
         };
         let path = |p: Option<PathBuf>| p.map(|p| p.display().to_string());
         let overrides = GatewayFile {

@@ -607,6 +607,7 @@ fn lockstep_run_pty(
 
 #[test]
 fn bad_input_is_counted_and_heartbeat_loss_triggers_the_failsafe() {
+    let _serial = common::serial();
     let dir = common::scratch("can-failsafe");
     let sc = root().join("config/scenarios/helicopter-case2.toml");
     let gains = design(
@@ -688,7 +689,14 @@ fn bad_input_is_counted_and_heartbeat_loss_triggers_the_failsafe() {
     );
     // python-can saw the hold commands during the outage: after the commands still in
     // flight when it went silent, one value repeated — the last command applied before
-    let during = p["during_values"].as_array().unwrap();
+    // (compared as voltages: the frames also carry the step, which counts on)
+    let volts = |d: &Value| (d["FrontMotor"].clone(), d["BackMotor"].clone());
+    let during: Vec<_> = p["during_values"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(volts)
+        .collect();
     assert!(during.len() >= 10, "{p}");
     let held = &during[during.len() - 1];
     let tail = &during[during.len() - 10..];
@@ -704,13 +712,420 @@ fn bad_input_is_counted_and_heartbeat_loss_triggers_the_failsafe() {
     // the held value is the last real command: the last one seen before the outage, or
     // the one still in flight when it began (then repeated)
     assert!(
-        held == &p["last_before"] || first_hold == 0,
-        "held {held} is neither the last command before ({}) nor the one in flight",
+        *held == volts(&p["last_before"]) || first_hold == 0,
+        "held {held:?} is neither the last command before ({}) nor the one in flight",
         p["last_before"]
     );
-    assert_ne!(held["FrontMotor"].as_f64(), Some(0.0), "hold, not zero");
+    assert_ne!(held.0.as_f64(), Some(0.0), "hold, not zero");
     assert!(
         p["commands"]["after"].as_u64().unwrap() > 10,
         "control resumed: {p}"
+    );
+}
+
+fn tracking_rms(truth: &Recording, settle: f64) -> f64 {
+    let t = truth.column("t_s").unwrap();
+    let e = truth.column("x:elevation_rad").unwrap();
+    let p = truth.column("x:pitch_rad").unwrap();
+    let (mut s, mut n) = (0.0, 0);
+    for i in 0..t.len() {
+        if t[i] >= settle {
+            s += e[i] * e[i] + p[i] * p[i];
+            n += 1;
+        }
+    }
+    (s / n as f64).sqrt()
+}
+
+/// The emulator listening on SLCAN/TCP (its address from the ready file).
+fn emulator_tcpin(dir: &Path, scenario: &Path) -> (Proc, String) {
+    let mut emu = Proc::spawn(
+        "emulator",
+        Command::new(emulator_bin())
+            .args(["--scenario", scenario.to_str().unwrap()])
+            .args(["--link", "slcan:tcpin:127.0.0.1:0"])
+            .arg("--ready-file")
+            .arg(dir.join("emulator.ready"))
+            .arg("--truth")
+            .arg(dir.join("truth.csv"))
+            .arg("--summary")
+            .arg(dir.join("emulator.json")),
+        dir,
+    );
+    let addr = wait_ready(&dir.join("emulator.ready"), "link", &mut emu);
+    (emu, addr)
+}
+
+/// `ftc-gateway run --bus can` with these extra arguments (loop CSV, candump, summary).
+fn can_gateway(dir: &Path, scenario: &Path, gains: &Path, extra: &[&str]) -> Proc {
+    Proc::spawn(
+        "gateway",
+        Command::new(gateway_bin())
+            .args([
+                "run",
+                "--bus",
+                "can",
+                "--scenario",
+                scenario.to_str().unwrap(),
+            ])
+            .args(["--gains", gains.to_str().unwrap()])
+            .args(extra)
+            .arg("--ready-file")
+            .arg(dir.join("gateway.ready"))
+            .arg("--csv")
+            .arg(dir.join("loop.csv"))
+            .arg("--tlog")
+            .arg(dir.join("gateway.log"))
+            .arg("--summary")
+            .arg(dir.join("gateway.json")),
+        dir,
+    )
+}
+
+/// The python-can controller (`can_slcan_peer.py controller`); its JSON report.
+fn can_controller(dir: &Path, args: &[&str]) -> Value {
+    let out = dir.join("controller.json");
+    let o = Command::new(common::python())
+        .arg(root().join("scripts/peers/can_slcan_peer.py"))
+        .arg("controller")
+        .args([
+            "--dbc",
+            root().join("config/can/helicopter.dbc").to_str().unwrap(),
+        ])
+        .args(args)
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "controller {args:?} failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    json(&out)
+}
+
+/// Augment over CAN: the python-can controller flies the emulator, first directly (its
+/// own bus master), then behind the gateway, which joins the two SLCAN segments and adds
+/// K_f f̂ to its command.
+#[test]
+fn augment_over_can_compensates_the_fault_of_a_python_can_controller() {
+    let _serial = common::serial();
+    let sc = root().join("config/scenarios/helicopter-case2.toml");
+    let dir_a = common::scratch("can-augment-a");
+    let gains = design(
+        &sc,
+        "helicopter",
+        ftc_gateway::design::Strategy::Simultaneous,
+        &dir_a,
+    );
+    // A: the controller alone (the fault goes uncompensated)
+    let (mut emu, addr) = emulator_tcpin(&dir_a, &sc);
+    let fa = can_controller(
+        &dir_a,
+        &["--channel", &format!("socket://{addr}"), "--master"],
+    );
+    assert!(
+        emu.wait(Duration::from_secs(120)).success(),
+        "{}",
+        emu.stderr()
+    );
+    assert_eq!(fa["answered"], 20000, "{fa}");
+    let rms_a = tracking_rms(&csv(&dir_a.join("truth.csv")), 5.0);
+    // B: the same controller behind the gateway in augment mode
+    let dir = common::scratch("can-augment-b");
+    let (mut emu, addr) = emulator_tcpin(&dir, &sc);
+    let mut gw = can_gateway(
+        &dir,
+        &sc,
+        &gains,
+        &[
+            "--mode",
+            "augment",
+            "--plant-link",
+            &format!("slcan:tcpout:{addr}"),
+            "--controller-link",
+            "slcan:tcpin:127.0.0.1:0",
+            "--timeout-periods",
+            "2000",
+        ],
+    );
+    let c = wait_ready(&dir.join("gateway.ready"), "controller", &mut gw);
+    let fb = can_controller(&dir, &["--channel", &format!("socket://{c}")]);
+    assert!(
+        emu.wait(Duration::from_secs(120)).success(),
+        "{}",
+        emu.stderr()
+    );
+    assert!(
+        gw.wait(Duration::from_secs(30)).success(),
+        "{}",
+        gw.stderr()
+    );
+    let g = json(&dir.join("gateway.json"));
+    let e = json(&dir.join("emulator.json"));
+    assert_eq!(g["mode"], "augment");
+    assert_eq!(g["steps"], 20000, "{g}");
+    assert_eq!(
+        g["stats"]["baselines"], 20000,
+        "every period had its baseline: {g}"
+    );
+    assert_eq!(g["stats"]["commands_sent"], 20000, "{g}");
+    assert_eq!(g["stats"]["failsafe_commands"], 0, "{g}");
+    assert_eq!(g["controller_failsafe_entries"], 0, "{g}");
+    assert_eq!(e["emulator"]["commands_missing"], 0, "{e}");
+    // the controller saw the plant through the gateway: the forwarded measurements, and
+    // the estimates every 10th period
+    assert!(fb["seen"].as_u64().unwrap() >= 20000, "{fb}");
+    assert_eq!(fb["from_gateway"]["0x181"], 2000, "{fb}");
+    let truth = csv(&dir.join("truth.csv"));
+    let lp = csv(&dir.join("loop.csv"));
+    // the command on the plant's bus is the baseline plus the compensation, clamped
+    let (base, comp, u) = (
+        lp.column("base:front_motor_v").unwrap(),
+        lp.column("comp:front_motor_v").unwrap(),
+        lp.column("u:front_motor_v").unwrap(),
+    );
+    let added = (0..u.len())
+        .filter(|&k| (u[k] - (base[k] + comp[k]).clamp(-12.0, 12.0)).abs() < 1e-9)
+        .count();
+    assert_eq!(added, u.len(), "u = clamp(u_base + K_f f̂) in every period");
+    let fe = fe_rmse(&truth, &lp, 5.0);
+    let rms_b = tracking_rms(&truth, 5.0);
+    // Measured: angle RMS 0.559 rad alone, 0.021 rad augmented; FE RMSE ≈ 0.2 V.
+    assert!(
+        fe["input:front_motor_v"] < 0.5,
+        "fault estimated under a foreign law: {fe:?}"
+    );
+    assert!(
+        rms_b < 0.1 * rms_a,
+        "augment cuts the angle error tenfold: {rms_b} rad with compensation vs {rms_a} rad without"
+    );
+}
+
+/// Monitor over CAN: the python-can controller is the bus master of its own loop with the
+/// emulator and copies every frame of that bus into the gateway's link (a tap), plus four
+/// CAN FD frames at step 5000; the gateway follows its SYNCs, estimates the fault and
+/// never sends a SYNC or a command.
+#[test]
+fn monitor_over_can_estimates_a_python_can_loop_and_never_commands() {
+    let _serial = common::serial();
+    let sc = root().join("config/scenarios/helicopter-case2.toml");
+    let dir = common::scratch("can-monitor");
+    let gains = design(
+        &sc,
+        "helicopter",
+        ftc_gateway::design::Strategy::Simultaneous,
+        &dir,
+    );
+    let (mut emu, addr) = emulator_tcpin(&dir, &sc);
+    let mut gw = can_gateway(
+        &dir,
+        &sc,
+        &gains,
+        &[
+            "--mode",
+            "monitor",
+            "--plant-link",
+            "slcan:tcpin:127.0.0.1:0",
+            "--timeout-periods",
+            "2000",
+        ],
+    );
+    let tap = wait_ready(&dir.join("gateway.ready"), "plant", &mut gw);
+    let fc = can_controller(
+        &dir,
+        &[
+            "--channel",
+            &format!("socket://{addr}"),
+            "--master",
+            "--tap",
+            &format!("socket://{tap}"),
+            "--fd-at-step",
+            "5000",
+        ],
+    );
+    assert!(
+        emu.wait(Duration::from_secs(120)).success(),
+        "{}",
+        emu.stderr()
+    );
+    assert!(
+        gw.wait(Duration::from_secs(30)).success(),
+        "{}",
+        gw.stderr()
+    );
+    assert_eq!(fc["answered"], 20000, "{fc}");
+    let g = json(&dir.join("gateway.json"));
+    assert_eq!(g["mode"], "monitor");
+    assert_eq!(g["exit"], "plant stopped", "{g}");
+    assert_eq!(g["steps"], 20000, "{g}");
+    assert_eq!(
+        g["stats"]["commands_sent"], 0,
+        "monitor never commands: {g}"
+    );
+    assert_eq!(
+        g["stats"]["baselines"], 20000,
+        "every command met its period: {g}"
+    );
+    // what the gateway put on the bus, seen by python-can: heartbeats and the estimates
+    // every 10th period, never a SYNC (0x080) or a MotorVoltages (0x202)
+    let from_gw = fc["from_gateway"].as_object().unwrap();
+    assert!(
+        !from_gw.contains_key("0x80") && !from_gw.contains_key("0x202"),
+        "{from_gw:?}"
+    );
+    assert_eq!(fc["from_gateway"]["0x181"], 2000, "{fc}");
+    assert!(fc["from_gateway"]["0x701"].as_u64().unwrap() > 10, "{fc}");
+    // the FD frames: two on DBC ids (bad frames), two unknown ids; counted, logged once,
+    // dropped; the loop did not notice
+    let ann: Vec<String> = serde_json::from_value(g["announcements"].clone()).unwrap();
+    assert!(
+        ann.iter().any(|a| a.contains("4 FD frames")),
+        "FD frames counted: {ann:?}"
+    );
+    assert_eq!(g["rx_plant"]["bad_payload"], 2, "{g}");
+    assert_eq!(g["rx_plant"]["unknown_id"], 2, "{g}");
+    assert!(
+        ann.iter()
+            .any(|a| a.contains("cannot carry") && a.contains("FD")),
+        "{ann:?}"
+    );
+    let truth = csv(&dir.join("truth.csv"));
+    let lp = csv(&dir.join("loop.csv"));
+    assert_eq!(lp.rows(), 20000);
+    let fe = fe_rmse(&truth, &lp, 5.0);
+    // Uncompensated, the PD law flies the rig far from the design trim (as in the MAVLink
+    // monitor test, RMSE ≈ 1.2 V there).
+    assert!(
+        fe["input:front_motor_v"] < 1.5,
+        "fault estimated under a foreign law: {fe:?}"
+    );
+}
+
+/// Augment over CAN, the controller falls silent at step 8000 for 0.3 s (wall time): after
+/// `timeout_periods` (200 ms) the gateway answers the waiting period with the failsafe
+/// (hold) and every period after it, then the controller's first command ends it.
+#[test]
+fn augment_controller_silence_over_can_enters_the_failsafe_and_recovers() {
+    let _serial = common::serial();
+    let sc = root().join("config/scenarios/helicopter-case2.toml");
+    let dir = common::scratch("can-silence");
+    let gains = design(
+        &sc,
+        "helicopter",
+        ftc_gateway::design::Strategy::Simultaneous,
+        &dir,
+    );
+    let (mut emu, addr) = emulator_tcpin(&dir, &sc);
+    let mut gw = can_gateway(
+        &dir,
+        &sc,
+        &gains,
+        &[
+            "--mode",
+            "augment",
+            "--plant-link",
+            &format!("slcan:tcpout:{addr}"),
+            "--controller-link",
+            "slcan:tcpin:127.0.0.1:0",
+            "--timeout-periods",
+            "200",
+            "--failsafe",
+            "hold",
+        ],
+    );
+    let c = wait_ready(&dir.join("gateway.ready"), "controller", &mut gw);
+    let fc = can_controller(
+        &dir,
+        &[
+            "--channel",
+            &format!("socket://{c}"),
+            "--silent-at-step",
+            "8000",
+            "--silent-s",
+            "0.3",
+        ],
+    );
+    assert!(
+        emu.wait(Duration::from_secs(120)).success(),
+        "{}",
+        emu.stderr()
+    );
+    assert!(
+        gw.wait(Duration::from_secs(30)).success(),
+        "{}",
+        gw.stderr()
+    );
+    let g = json(&dir.join("gateway.json"));
+    assert_eq!(g["steps"], 20000, "{g}");
+    assert_eq!(g["controller_failsafe_entries"], 1, "{g}");
+    assert_eq!(g["controller_failsafe_recoveries"], 1, "{g}");
+    assert_eq!(g["failsafe_entries"], 0, "the plant side stayed up: {g}");
+    let ann: Vec<String> = serde_json::from_value(g["announcements"].clone()).unwrap();
+    let lost = ann
+        .iter()
+        .find(|a| a.contains("no controller command for"))
+        .unwrap_or_else(|| panic!("{ann:?}"));
+    let silent_ms: f64 = lost
+        .split("for ")
+        .nth(1)
+        .and_then(|s| s.split(" ms").next())
+        .and_then(|s| s.parse().ok())
+        .unwrap();
+    // the timeout is 200 periods of 1 ms (wall time while the period waits)
+    assert!(
+        (200.0..=260.0).contains(&silent_ms),
+        "failsafe after {silent_ms} ms of silence: {lost}"
+    );
+    assert!(
+        lost.contains("t=8.000 s"),
+        "at the first unanswered period: {lost}"
+    );
+    // every period was answered: by the controller or by the failsafe
+    let fs = g["stats"]["failsafe_commands"].as_u64().unwrap();
+    let base = g["stats"]["baselines"].as_u64().unwrap();
+    assert_eq!(base + fs, 20000, "{g}");
+    assert!(fs > 100, "the failsafe ran some periods: {g}");
+    // the failsafe window in the loop CSV: one block from step 8000, the last applied
+    // command held throughout
+    let lp = csv(&dir.join("loop.csv"));
+    let f = lp.column("failsafe").unwrap();
+    let first = f.iter().position(|&v| v == 1.0).unwrap();
+    let last = f.iter().rposition(|&v| v == 1.0).unwrap();
+    assert_eq!(
+        first, 8000,
+        "failsafe begins at the first unanswered period"
+    );
+    assert!(f[first..=last].iter().all(|&v| v == 1.0), "one window");
+    assert_eq!(
+        (last - first + 1) as u64,
+        fs,
+        "its periods are the failsafe's"
+    );
+    for col in ["u:front_motor_v", "u:back_motor_v"] {
+        let u = lp.column(col).unwrap();
+        assert!(
+            u[first..=last].iter().all(|&v| v == u[first - 1]),
+            "{col} held at {} through the failsafe",
+            u[first - 1]
+        );
+    }
+    // the emulator applied the held command, then the controller's again
+    let truth = csv(&dir.join("truth.csv"));
+    // (the commanded input: the applied one carries the actuator fault)
+    let ut = truth.column("cmd:front_motor_v").unwrap();
+    let held = ut[first + 2];
+    assert!(
+        ut[first + 2..=last].iter().all(|&v| v == held),
+        "held on the plant"
+    );
+    assert!(
+        ut[last + 10..].iter().any(|&v| v != held),
+        "control resumed"
+    );
+    let s = &fc["silence"];
+    assert!(
+        s["end_step"].as_u64().unwrap() > s["start_step"].as_u64().unwrap(),
+        "{fc}"
     );
 }

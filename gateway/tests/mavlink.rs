@@ -19,15 +19,6 @@ use std::process::{Child, Command, Stdio};
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-/// The tests of this file run one at a time: each starts two or three processes that
-/// exchange a datagram per period, and on the 2-core reference machine running them in
-/// parallel makes the scheduler, not the code, decide the timing-sensitive counts (monitor
-/// mode's stale-baseline count went from < 200 alone to 2 000–12 000 in parallel).
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
-    LOCK.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 fn gateway_bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_ftc-gateway"))
 }
@@ -301,7 +292,7 @@ fn reference_run_with(scenario: &Path, gains: &Path, quantise: bool) -> Recordin
 
 #[test]
 fn lockstep_over_udp_converges_and_equals_the_in_process_run() {
-    let _serial = serial();
+    let _serial = common::serial();
     let dir = common::scratch("mav-lockstep");
     let sc = scenario_path("helicopter-case2.toml");
     let (mut emu, addr) = emulator(&dir, &sc, &["--clock", "lockstep"]);
@@ -412,7 +403,7 @@ fn tracking_rms(truth: &Recording, settle: f64) -> f64 {
 
 #[test]
 fn augment_mode_compensates_the_fault_of_a_pymavlink_controller() {
-    let _serial = serial();
+    let _serial = common::serial();
     let sc = scenario_path("helicopter-case2.toml");
     // A: the Python controller flies the emulator alone (the fault goes uncompensated).
     let dir_a = common::scratch("mav-augment-a");
@@ -488,7 +479,7 @@ fn augment_mode_compensates_the_fault_of_a_pymavlink_controller() {
 
 #[test]
 fn failure_injected_from_python_through_the_gateway_is_acknowledged_and_estimated() {
-    let _serial = serial();
+    let _serial = common::serial();
     let sc = scenario_path("helicopter-case1.toml");
     let dir = common::scratch("mav-inject");
     let (mut emu, addr) = emulator(&dir, &sc, &["--failure-injection"]);
@@ -562,7 +553,7 @@ fn failure_injected_from_python_through_the_gateway_is_acknowledged_and_estimate
 
 #[test]
 fn injection_is_denied_unless_enabled_and_unsupported_when_unmappable() {
-    let _serial = serial();
+    let _serial = common::serial();
     let sc = scenario_path("helicopter-case1.toml");
     for (flag, want) in [(false, [2, 2]), (true, [0, 3])] {
         let dir = common::scratch(&format!("mav-deny-{flag}"));
@@ -606,7 +597,7 @@ fn injection_is_denied_unless_enabled_and_unsupported_when_unmappable() {
 
 #[test]
 fn bad_input_is_dropped_and_link_loss_triggers_failsafe_and_recovery() {
-    let _serial = serial();
+    let _serial = common::serial();
     let dir = common::scratch("mav-bad-input");
     let ready = dir.join("gateway.ready");
     let mut gw = gateway(
@@ -730,7 +721,7 @@ fn bad_input_is_dropped_and_link_loss_triggers_failsafe_and_recovery() {
 
 #[test]
 fn signing_and_the_hil_flag_gate_the_link() {
-    let _serial = serial();
+    let _serial = common::serial();
     let sc = scenario_path("helicopter-case1.toml");
     let key = "42".repeat(32);
     // Same key on both sides: the run completes, every frame signed.
@@ -816,7 +807,7 @@ fn signing_and_the_hil_flag_gate_the_link() {
 
 #[test]
 fn bad_configuration_exits_with_code_2_and_names_the_problem() {
-    let _serial = serial();
+    let _serial = common::serial();
     let out = Command::new(gateway_bin())
         .args([
             "run",
@@ -857,7 +848,7 @@ fn bad_configuration_exits_with_code_2_and_names_the_problem() {
 
 #[test]
 fn wind_turbine_pitch_ftc_runs_through_the_gateway_in_lockstep() {
-    let _serial = serial();
+    let _serial = common::serial();
     // Chapter 8's pitch FTC on the 4.8 MW benchmark over MAVLink: HIL_SENSOR in,
     // HIL_ACTUATOR_CONTROLS out, designed at start-up from `--strategy pitch-ftc`.
     let dir = common::scratch("mav-wind-turbine");
@@ -944,7 +935,7 @@ fn wind_turbine_pitch_ftc_runs_through_the_gateway_in_lockstep() {
 
 #[test]
 fn sigint_mid_run_leaves_complete_recordings() {
-    let _serial = serial();
+    let _serial = common::serial();
     // Real time, so the run is still going when the signals arrive: SIGINT to the gateway
     // mid-stream, then to the emulator. Every file must be whole and agree with the
     // summaries: nothing buffered is lost, no frame is cut.
@@ -1009,7 +1000,7 @@ fn sigint_mid_run_leaves_complete_recordings() {
 
 #[test]
 fn lockstep_over_tcp_gives_the_same_trajectory_as_over_udp() {
-    let _serial = serial();
+    let _serial = common::serial();
     // tcpin/tcpout: stream framing (frames split across reads are joined), the same bytes
     // and the same lockstep as UDP, so the same trajectory bit for bit.
     let sc = scenario_path("helicopter-case1.toml");
@@ -1060,7 +1051,7 @@ fn lockstep_over_tcp_gives_the_same_trajectory_as_over_udp() {
 
 #[test]
 fn monitor_mode_estimates_a_foreign_loop_and_never_commands() {
-    let _serial = serial();
+    let _serial = common::serial();
     // The pymavlink controller flies the emulator directly; a tee copies the plant's frames
     // and the controller's commands to the gateway, which only watches.
     let sc = scenario_path("helicopter-case2.toml");
@@ -1173,7 +1164,7 @@ fn monitor_mode_estimates_a_foreign_loop_and_never_commands() {
 
 #[test]
 fn thresholds_announce_raise_and_clear_with_hysteresis() {
-    let _serial = serial();
+    let _serial = common::serial();
     // Case 3: the back motor's fault is a sum of sines (±1.5 V), so its estimate crosses
     // ±1 V again and again. A threshold (raise 1.0, clear 0.5, hold 20 periods) from a
     // config file must announce alternating raise/clear STATUSTEXTs, each at a moment the

@@ -11,7 +11,7 @@ TCP `socket://HOST:PORT` or a pty path) and cantools with the same DBC.
       "received": {msg: {sig: value}}, "received_raw": {msg: hexdata}}.
   can_slcan_peer.py fake-emulator --channel socket://HOST:PORT --dbc config/can/helicopter.dbc
       a stand-in for the plant emulator that checks the gateway's traffic: heartbeats on
-      0x702, answers every SYNC with the measurement frames, feeds bad input once (wrong
+      0x702, answers every SYNC with the measurement frames (Step signals = the SYNC's k), feeds bad input once (wrong
       DLC, RTR, FD, unknown id, malformed SLCAN line), then goes silent (no heartbeat, no
       answers) for --outage-s and comes back; prints JSON with the commands seen before,
       during and after the outage.
@@ -42,6 +42,20 @@ import json
 import random
 import sys
 import time
+
+
+def open_bus(channel):
+    """python-can's slcan bus; over socket:// with TCP_NODELAY (pyserial leaves Nagle on,
+    and a command frame followed by a SYNC would then wait for the peer's delayed ACK,
+    ~40 ms per period)."""
+    import can
+    import socket
+
+    bus = can.Bus(interface="slcan", channel=channel, bitrate=1000000)
+    sock = getattr(bus.serialPortOrig, "_socket", None)
+    if sock is not None:
+        sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    return bus
 
 
 def exchange(args):
@@ -93,7 +107,7 @@ def fake_emulator(args):
     db = cantools.database.load_file(args.dbc)
     meas = [m for m in db.messages if m.senders == ["EMU"] and m.name != "MotorVoltages"]
     cmd = db.get_message_by_name(args.command)
-    bus = can.Bus(interface="slcan", channel=args.channel, bitrate=1000000)
+    bus = open_bus(args.channel)
     t0 = time.time()
     last_hb = 0.0
     phase = "before"
@@ -114,8 +128,12 @@ def fake_emulator(args):
                 syncs[phase] += 1
                 if phase == "during":
                     continue
+                k = int.from_bytes(bytes(msg.data[1:5]), "little") if len(msg.data) == 5 else 0
                 for m in meas:
                     vals = {s.name: 0.01 * (i + 1) for i, s in enumerate(m.signals)}
+                    for sig in m.signals:  # the step tag of the SYNC answered
+                        if sig.name == "Step":
+                            vals["Step"] = k % (1 << sig.length)
                     bus.send(can.Message(arbitration_id=m.frame_id, data=m.encode(vals), is_extended_id=False))
                 if not bad_sent and t > 0.3:
                     bad_sent = True
@@ -141,21 +159,32 @@ def controller(args):
     angles = db.get_message_by_name("Angles")
     rates = db.get_message_by_name("Rates")
     cmd = db.get_message_by_name("MotorVoltages")
-    bus = can.Bus(interface="slcan", channel=args.channel, bitrate=1000000)
-    tap = can.Bus(interface="slcan", channel=args.tap, bitrate=1000000) if args.tap else None
+    bus = open_bus(args.channel)
+    tap = open_bus(args.tap) if args.tap else None
 
     def send(m):
-        bus.send(m)
-        if tap is not None:
-            tap.send(m)
+        # the far end may close first when the run ends (the gateway exits on the
+        # emulator's stopped heartbeat): a failed send ends the run here too
+        try:
+            bus.send(m)
+            if tap is not None:
+                tap.send(m)
+        except can.CanError:
+            raise EOFError
 
     def drain_tap():
         # what the gateway sent into the tap (heartbeats, estimates; never a command)
-        while True:
-            g = tap.recv(timeout=0)
-            if g is None:
-                return
-            from_gateway[hex(g.arbitration_id)] = from_gateway.get(hex(g.arbitration_id), 0) + 1
+        # (the gateway, the adapter side of that link, also acknowledges every frame we
+        # send with `z`, which python-can reads as "no message": read until nothing waits)
+        import serial
+
+        try:
+            while tap.serialPortOrig.in_waiting or tap._buffer:
+                g = tap.recv(timeout=0)
+                if g is not None:
+                    from_gateway[hex(g.arbitration_id)] = from_gateway.get(hex(g.arbitration_id), 0) + 1
+        except (can.CanError, serial.SerialException):
+            pass  # the gateway already closed its end (the run is over)
 
     def sync(k):
         send(can.Message(arbitration_id=0x080, data=bytes([1 + k % 240]) + k.to_bytes(4, "little"), is_extended_id=False))
@@ -248,6 +277,8 @@ def controller(args):
         if tap is not None:
             time.sleep(0.2)
             drain_tap()
+    except EOFError:
+        pass
     finally:
         bus.shutdown()
         if tap is not None:

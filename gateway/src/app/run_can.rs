@@ -50,9 +50,7 @@
 use crate::gains::Gains;
 use crate::hil::config::{ClockMode, GatewayFile, Mode};
 use crate::hil::failsafe::{Failsafe, FailsafeAction};
-use crate::hil::period::{
-    CommandOutcome, ControllerEvent, Law, MeasurementOutcome, PeriodLoop,
-};
+use crate::hil::period::{CommandOutcome, ControllerEvent, Law, MeasurementOutcome, PeriodLoop};
 use crate::hil::LinkId;
 use anyhow::{bail, Context, Result};
 use bus::health::{HealthEvent, LinkHealth, LinkState};
@@ -71,10 +69,7 @@ use std::time::{Duration, Instant};
 
 use super::run_cmd::RunArgs;
 
-/// Whether a link string names a CAN transport.
-pub fn is_can_link(s: &str) -> bool {
-    s.starts_with("socketcan:") || s.starts_with("socketcanfd:") || s.starts_with("slcan:")
-}
+pub use crate::hil::config::is_can_link;
 
 /// What the CAN gateway counted.
 #[derive(Clone, Copy, Debug, Default, Serialize)]
@@ -371,7 +366,6 @@ impl CanGateway {
         self.started = true;
         self.since_ns = now_ns;
         self.meas_health.handle_data(now_ns);
-        self.period.start(now_ns);
     }
 
     /// SYNC for the next period (lockstep: the next step, or the same one again while it
@@ -505,12 +499,14 @@ impl CanGateway {
         }
         let mut frames = [CanFrame::data(ftc_can::CanId::Standard(0), &[]).expect("empty"); 8];
         let mut n = 0;
-        let strict = self.map.encode_at(&self.map.command, &self.u_bind, self.step, |f| {
-            if n < frames.len() {
-                frames[n] = f;
-                n += 1;
-            }
-        });
+        let strict = self
+            .map
+            .encode_at(&self.map.command, &self.u_bind, self.step, |f| {
+                if n < frames.len() {
+                    frames[n] = f;
+                    n += 1;
+                }
+            });
         if strict.is_err() {
             // outside a DBC range: clamp on the wire, count, never wrap
             n = 0;
@@ -525,7 +521,11 @@ impl CanGateway {
                         vals[bind.dbc_signal] = bind.scale * self.u_bind[b] + bind.offset;
                     }
                 }
-                if let Some((si, v)) = self.map.step_value(mi, self.step).filter(|&(si, _)| si < 64) {
+                if let Some((si, v)) = self
+                    .map
+                    .step_value(mi, self.step)
+                    .filter(|&(si, _)| si < 64)
+                {
                     vals[si] = v;
                 }
                 let (f, c) = m.encode_clamped(&vals[..m.signals.len().min(64)]);
@@ -636,9 +636,12 @@ impl CanGateway {
             Ok(Some(bit)) => {
                 self.forward(LinkId::Controller, f, out);
                 if !self.awaiting_meas {
-                    // in augment, the answer to a resend for a waiting controller
+                    // in augment, the answer to a resend for a waiting controller: the
+                    // plant is alive, only the controller is late
                     if self.period.pending().is_none() {
                         self.stats.unsolicited += 1;
+                    } else {
+                        self.meas_health.handle_data(now_ns);
                     }
                     return;
                 }
@@ -668,8 +671,7 @@ impl CanGateway {
                 }
             }
             Ok(None) => {
-                if self.mode == Mode::Monitor
-                    && self.handle_command_frame(now_ns, f, out).is_some()
+                if self.mode == Mode::Monitor && self.handle_command_frame(now_ns, f, out).is_some()
                 {
                     return;
                 }
@@ -1238,7 +1240,10 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
     let exit: String;
     loop {
         if Instant::now() >= next_hb {
-            out.push((LinkId::Plant, canopen::heartbeat(node, NmtState::Operational)));
+            out.push((
+                LinkId::Plant,
+                canopen::heartbeat(node, NmtState::Operational),
+            ));
             next_hb += hb_period;
             if next_hb < Instant::now() {
                 next_hb = Instant::now() + hb_period;
@@ -1269,8 +1274,7 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
                 }
                 (LinkId::Controller, Some(c)) => {
                     // nobody on the controller's segment yet: the frame is lost, as on a bus
-                    if c
-                        .send(&f)
+                    if c.send(&f)
                         .await
                         .context("sending on the controller's CAN link")?
                     {
@@ -1470,11 +1474,13 @@ impl CanRunReport {
             steps: self.steps,
             stats,
             rx_plant: rx,
-            rx_controller: self.controller_link_counters.map(|c| bus::codec::RxCounters {
-                frames: c.rx_frames,
-                junk_bytes: c.rx_malformed,
-                ..Default::default()
-            }),
+            rx_controller: self
+                .controller_link_counters
+                .map(|c| bus::codec::RxCounters {
+                    frames: c.rx_frames,
+                    junk_bytes: c.rx_malformed,
+                    ..Default::default()
+                }),
             frames_dropped: self.frames_dropped,
             failsafe_entries: self.failsafe_entries,
             failsafe_recoveries: self.failsafe_recoveries,

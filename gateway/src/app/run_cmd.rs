@@ -118,8 +118,7 @@ impl Bus {
                 bail!(crate::hil::config::GatewayConfigError {
                     file: PathBuf::from("<command line>"),
                     key: key.into(),
-                    message: "--bus can needs a CAN --plant-link (slcan:…, socketcan:IFACE)"
-                        .into(),
+                    message: "--bus can needs a CAN --plant-link (slcan:…, socketcan:IFACE)".into(),
                 })
             }
             _ => Ok(()),

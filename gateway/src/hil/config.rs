@@ -61,6 +61,12 @@ impl Mode {
     }
 }
 
+/// Whether a link string names a CAN transport (`slcan:…`, `socketcan:…`,
+/// `socketcanfd:…`); every other string is a MAVLink one.
+pub fn is_can_link(s: &str) -> bool {
+    s.starts_with("socketcan:") || s.starts_with("socketcanfd:") || s.starts_with("slcan:")
+}
+
 /// Lockstep or real time.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -332,7 +338,11 @@ impl GatewayFile {
                 "give either `gains` or `strategy`, not both".into(),
             ));
         }
-        if mode != Mode::Control && self.controller_link.is_none() {
+        // On CAN, monitor listens on the one bus the plant link is on (every frame is
+        // seen there); augment still needs the controller's own segment.
+        let can_monitor =
+            mode == Mode::Monitor && self.plant_link.as_deref().is_some_and(is_can_link);
+        if mode != Mode::Control && self.controller_link.is_none() && !can_monitor {
             return Err(err(
                 "controller_link",
                 format!(

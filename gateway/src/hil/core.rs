@@ -313,8 +313,8 @@ impl GatewayCore {
     pub fn poll_timeout(&self) -> u64 {
         let mut t = self.next_heartbeat_ns.min(self.next_failsafe_ns);
         for d in [self.plant_data.poll_timeout(), self.period.poll_timeout()]
-        .into_iter()
-        .flatten()
+            .into_iter()
+            .flatten()
         {
             t = t.min(d);
         }
@@ -699,7 +699,10 @@ impl GatewayCore {
         self.last_time_usec = time_usec;
         self.answered = false;
         let now = SimTime(self.clock.now_ns());
-        let fs = self.plant_failsafe.is_active().then_some(&self.plant_failsafe);
+        let fs = self
+            .plant_failsafe
+            .is_active()
+            .then_some(&self.plant_failsafe);
         match self.period.handle_measurement(now, time_usec, fs) {
             MeasurementOutcome::Command { failsafe } => {
                 self.send_command(time_usec, ts, failsafe);

@@ -246,14 +246,6 @@ impl PeriodLoop {
             .flatten()
     }
 
-    /// Start watching the controller at `now_ns` (augment: its first command is due one
-    /// timeout from here).
-    pub fn start(&mut self, now_ns: u64) {
-        if self.mode == Mode::Augment {
-            self.controller.handle_data(now_ns);
-        }
-    }
-
     /// Check the controller's timeout (augment).
     pub fn handle_timeout(&mut self, now_ns: u64) {
         if self.mode == Mode::Augment {

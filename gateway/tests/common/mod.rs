@@ -5,6 +5,16 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+/// One at a time: the cross-process tests that start two or three processes exchanging a
+/// frame per period take this lock. On the 2-core reference machine, running them in
+/// parallel makes the scheduler, not the code, decide the timing-sensitive counts (the
+/// MAVLink monitor mode's stale-baseline count went from < 200 alone to 2 000–12 000 in
+/// parallel; the CAN controller-silence timeout is 200 ms of wall time).
+pub(crate) fn serial() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// The repository root.
 pub(crate) fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
