@@ -191,6 +191,7 @@ def controller(args):
 
     got = {}
     step, answered, seen = 0, 0, 0
+    last_k = None
     from_gateway = {}
     silent = None  # (t_start, step_start)
     silence = {}
@@ -241,6 +242,11 @@ def controller(args):
                 got["Rates"] = r  # a late Angles: wait for the matching one
                 continue
             k = r["Step"]
+            if k == last_k:
+                # A second answer to the same SYNC (the 0.1 s resend crossed the
+                # emulator's answer under load): one command per period.
+                continue
+            last_k = k
             seen += 1
             if tap is not None and args.fd_at_step is not None and k == args.fd_at_step:
                 for fd in (can.Message(arbitration_id=0x182, data=bytes(12), is_fd=True, is_extended_id=False),
