@@ -274,11 +274,13 @@ fn dc_motor_design_is_certified_with_exact_matching() {
 
 #[test]
 fn a_strip_left_of_the_slowest_invariant_zero_is_refused_and_right_of_it_met() {
-    let mut o = DesignOptions::default();
-    o.observer_region = Some(Region {
-        min_real: -20.0,
-        max_real: -3.0,
-    });
+    let mut o = DesignOptions {
+        observer_region: Some(Region {
+            min_real: -20.0,
+            max_real: -3.0,
+        }),
+        ..Default::default()
+    };
     let e = design(
         &dm_of("dc-motor-tracking"),
         "dc-motor-tracking",
@@ -587,7 +589,7 @@ fn random_plant(n: usize, general: bool, seed: u64) -> DesignModel {
     let mut rng = SeededRng::new(seed);
     let m = (n / 3).max(1);
     let nd = 2;
-    let p = if general { 3 + n / 4 } else { 3 + n / 4 }.max(nd + 1);
+    let p = (3 + n / 4).max(nd + 1);
     let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.5;
     let B = rng.normal_matrix(n, m);
     let C = rng.normal_matrix(p, n);
@@ -606,7 +608,7 @@ fn random_plant(n: usize, general: bool, seed: u64) -> DesignModel {
 }
 
 #[test]
-fn every_theorem_7_2_problem_agrees_with_cvxpy_clarabel() {
+fn every_chapter7_lmi_agrees_with_cvxpy_clarabel() {
     let dir = common::scratch("ch7-peer");
     let mut cases = Vec::new();
     let mut files = Vec::new();
@@ -614,11 +616,13 @@ fn every_theorem_7_2_problem_agrees_with_cvxpy_clarabel() {
         ("dc-motor".to_string(), designed("dc-motor-tracking")),
         ("aircraft".to_string(), designed("lateral-aircraft")),
     ];
-    let mut o = DesignOptions::default();
-    o.observer_region = Some(Region {
-        min_real: -20.0,
-        max_real: -2.30,
-    });
+    let o = DesignOptions {
+        observer_region: Some(Region {
+            min_real: -20.0,
+            max_real: -2.30,
+        }),
+        ..Default::default()
+    };
     designs.push((
         "dc-motor-strip".into(),
         designed_with("dc-motor-tracking", Strategy::AdaptiveDecoupling, &o),
@@ -645,15 +649,20 @@ fn every_theorem_7_2_problem_agrees_with_cvxpy_clarabel() {
         }
     }
     for (label, d) in &designs {
+        // Theorem 7.2 and the state-feedback fallback's min-γ (2.27) with its pole strip at
+        // 1e-4; the regularisation stages of the latter (flat optima that only condition
+        // the gain) at 1e-1, as tests/strategy_peer.rs.
         for (i, sp) in d.problems.iter().enumerate() {
-            if !sp.step.starts_with("Theorem 7.2") {
-                continue;
-            }
             let name = format!("{label}-{i:02}");
             let path = dir.join(format!("{name}.json"));
             std::fs::write(&path, sp.problem.to_json()).unwrap();
             files.push(path);
-            cases.push((name, sp.objective));
+            let tol = if sp.step.contains("regularised") {
+                1e-1
+            } else {
+                1e-4
+            };
+            cases.push((name, sp.objective, tol));
         }
     }
     let out = dir.join("result.json");
@@ -669,14 +678,16 @@ fn every_theorem_7_2_problem_agrees_with_cvxpy_clarabel() {
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     let mut failures = Vec::new();
     let mut worst = 0.0f64;
-    for (name, ours) in &cases {
+    for (name, ours, tol) in &cases {
         let r = &res[name]["CLARABEL"];
         let Some(peer) = r["objective"].as_f64() else {
             panic!("{name}: cvxpy/CLARABEL did not solve it ({})", r["status"]);
         };
         let e = common::rel(*ours, peer);
-        worst = worst.max(e);
-        if e >= 1e-4 {
+        if *tol < 1e-3 {
+            worst = worst.max(e);
+        }
+        if e >= *tol {
             failures.push(format!("{name}: Rust {ours} vs cvxpy {peer} (rel {e:.2e})"));
         }
     }

@@ -335,6 +335,9 @@ impl BacksteppingLaw {
     }
 }
 
+// One per loop, built once and matched in place: the size difference between the variants
+// costs nothing on the step path, and boxing would add an indirection to it.
+#[allow(clippy::large_enum_variant)]
 enum Law {
     Backstepping {
         law: BacksteppingLaw,
