@@ -205,9 +205,16 @@ fn design_table() {
             Ok(o) if o.status.success() => {
                 let v: serde_json::Value =
                     serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-                v.as_object()
-                    .unwrap()
-                    .values()
+                let obj = v.as_object().unwrap();
+                for (k, r) in obj {
+                    if r["CLARABEL"]["solve_time_s"].as_f64().is_none() {
+                        println!(
+                            "cvxpy did not solve {name} {s} {k}: {}",
+                            r["CLARABEL"]["status"]
+                        );
+                    }
+                }
+                obj.values()
                     .map(|r| r["CLARABEL"]["solve_time_s"].as_f64().unwrap_or(f64::NAN))
                     .sum()
             }
