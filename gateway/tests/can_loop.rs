@@ -1002,21 +1002,45 @@ fn monitor_over_can_estimates_a_python_can_loop_and_never_commands() {
     );
 }
 
-/// Augment over CAN, the controller falls silent at step 8000 for 0.3 s (wall time): after
+/// Augment over CAN, the controller falls silent at step 2000 for 0.3 s (wall time): after
 /// `timeout_periods` (200 ms) the gateway answers the waiting period with the failsafe
 /// (hold) and every period after it, then the controller's first command ends it.
 #[test]
 fn augment_controller_silence_over_can_enters_the_failsafe_and_recovers() {
     let _serial = common::serial();
-    let sc = root().join("config/scenarios/helicopter-case2.toml");
     let dir = common::scratch("can-silence");
+    // Case 2 stretched to 40 s. In lockstep the failsafe runs the periods after the silence
+    // as fast as the emulator answers (30 000–60 000/s), and the controller has to be back
+    // (0.3 s of wall time later) before they run out: the 18 000 periods of the 20 s
+    // scenario ran out first in one CI run.
+    let sc = dir.join("helicopter-case2-40s.toml");
+    let text = std::fs::read_to_string(root().join("config/scenarios/helicopter-case2.toml"))
+        .unwrap()
+        .replace("duration_s = 20.0", "duration_s = 40.0");
+    assert!(text.contains("duration_s = 40.0"));
+    std::fs::write(&sc, text).unwrap();
+    let map = root().join("config/can/helicopter.toml");
+    let map = map.to_str().unwrap();
     let gains = design(
         &sc,
         "helicopter",
         ftc_gateway::design::Strategy::Simultaneous,
         &dir,
     );
-    let (mut emu, addr) = emulator_tcpin(&dir, &sc);
+    let mut emu = Proc::spawn(
+        "emulator",
+        Command::new(emulator_bin())
+            .args(["--scenario", sc.to_str().unwrap()])
+            .args(["--link", "slcan:tcpin:127.0.0.1:0", "--signal-map", map])
+            .arg("--ready-file")
+            .arg(dir.join("emulator.ready"))
+            .arg("--truth")
+            .arg(dir.join("truth.csv"))
+            .arg("--summary")
+            .arg(dir.join("emulator.json")),
+        &dir,
+    );
+    let addr = wait_ready(&dir.join("emulator.ready"), "link", &mut emu);
     let mut gw = can_gateway(
         &dir,
         &sc,
@@ -1032,6 +1056,8 @@ fn augment_controller_silence_over_can_enters_the_failsafe_and_recovers() {
             "200",
             "--failsafe",
             "hold",
+            "--signal-map",
+            map,
         ],
     );
     let c = wait_ready(&dir.join("gateway.ready"), "controller", &mut gw);
@@ -1040,8 +1066,11 @@ fn augment_controller_silence_over_can_enters_the_failsafe_and_recovers() {
         &[
             "--channel",
             &format!("socket://{c}"),
+            // Early in the run: in lockstep the failsafe runs the remaining periods at
+            // ~30 000/s, and the controller must be back (0.3 s later) before they end —
+            // from step 8000 that left 0.1 s of margin and failed once under CI load.
             "--silent-at-step",
-            "8000",
+            "2000",
             "--silent-s",
             "0.3",
         ],
@@ -1057,7 +1086,7 @@ fn augment_controller_silence_over_can_enters_the_failsafe_and_recovers() {
         gw.stderr()
     );
     let g = json(&dir.join("gateway.json"));
-    assert_eq!(g["steps"], 20000, "{g}");
+    assert_eq!(g["steps"], 40000, "{g}");
     assert_eq!(g["controller_failsafe_entries"], 1, "{g}");
     assert_eq!(g["controller_failsafe_recoveries"], 1, "{g}");
     assert_eq!(g["failsafe_entries"], 0, "the plant side stayed up: {g}");
@@ -1078,22 +1107,22 @@ fn augment_controller_silence_over_can_enters_the_failsafe_and_recovers() {
         "failsafe after {silent_ms} ms of silence: {lost}"
     );
     assert!(
-        lost.contains("t=8.000 s"),
+        lost.contains("t=2.000 s"),
         "at the first unanswered period: {lost}"
     );
     // every period was answered: by the controller or by the failsafe
     let fs = g["stats"]["failsafe_commands"].as_u64().unwrap();
     let base = g["stats"]["baselines"].as_u64().unwrap();
-    assert_eq!(base + fs, 20000, "{g}");
+    assert_eq!(base + fs, 40000, "{g}");
     assert!(fs > 100, "the failsafe ran some periods: {g}");
-    // the failsafe window in the loop CSV: one block from step 8000, the last applied
+    // the failsafe window in the loop CSV: one block from step 2000, the last applied
     // command held throughout
     let lp = csv(&dir.join("loop.csv"));
     let f = lp.column("failsafe").unwrap();
     let first = f.iter().position(|&v| v == 1.0).unwrap();
     let last = f.iter().rposition(|&v| v == 1.0).unwrap();
     assert_eq!(
-        first, 8000,
+        first, 2000,
         "failsafe begins at the first unanswered period"
     );
     assert!(f[first..=last].iter().all(|&v| v == 1.0), "one window");

@@ -286,9 +286,14 @@ def controller(args):
     except EOFError:
         pass
     finally:
-        bus.shutdown()
-        if tap is not None:
-            tap.shutdown()
+        # The far end may have closed first at the end of the run; SLCAN's close
+        # command ("C") then has nowhere to go, which is not a failure of the run.
+        for b in (bus, tap):
+            if b is not None:
+                try:
+                    b.shutdown()
+                except (can.CanOperationError, OSError):
+                    pass
     json.dump({"answered": answered, "seen": seen, "steps": step, "silence": silence,
                "from_gateway": from_gateway}, open(args.out, "w"))
 
