@@ -1158,3 +1158,53 @@ fn augment_controller_silence_over_can_enters_the_failsafe_and_recovers() {
         "{fc}"
     );
 }
+
+/// `--bus` on both binaries is checked against the link strings (which select the bus):
+/// a mismatch or an unknown bus is a configuration error (exit 2) naming the link.
+#[test]
+fn bus_flag_mismatches_are_configuration_errors() {
+    let sc = root().join("config/scenarios/helicopter-case2.toml");
+    let sc = sc.to_str().unwrap();
+    for (args, want) in [
+        (
+            vec!["--bus", "can", "--link", "udpin:127.0.0.1:0"],
+            "needs a CAN link",
+        ),
+        (
+            vec!["--bus=mavlink", "--link", "slcan:tcpin:127.0.0.1:0"],
+            "is a CAN link",
+        ),
+        (
+            vec!["--bus", "lin", "--link", "slcan:tcpin:127.0.0.1:0"],
+            "not mavlink or can",
+        ),
+    ] {
+        let out = Command::new(emulator_bin())
+            .args(["--scenario", sc])
+            .args(&args)
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(want), "{args:?}: {err}");
+    }
+    let out = Command::new(gateway_bin())
+        .args([
+            "run",
+            "--scenario",
+            sc,
+            "--strategy",
+            "nominal",
+            "--bus",
+            "can",
+        ])
+        .args(["--plant-link", "udpout:127.0.0.1:9"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -415,18 +415,60 @@ pub fn is_can_link(s: &str) -> bool {
 
 /// Dispatch for `plant-emulator`: if `--link` names a CAN transport, run the CAN emulator
 /// and return its exit code (0 ok, 1 failure, 2 configuration error); else `None`.
+///
+/// `--bus mavlink|can` is optional (the link string selects the bus) and checked against
+/// the link: a mismatch is a configuration error (2), as in `ftc-gateway run`.
 pub fn dispatch_from_env() -> Option<i32> {
     let argv: Vec<String> = std::env::args().collect();
-    let link = argv.iter().enumerate().find_map(|(i, a)| {
-        a.strip_prefix("--link=")
-            .map(str::to_string)
-            .or_else(|| (a == "--link").then(|| argv.get(i + 1).cloned()).flatten())
-    })?;
-    if !is_can_link(&link) && !argv.iter().any(|a| a == "--bus=can") {
+    let value = |flag: &str| {
+        argv.iter().enumerate().find_map(|(i, a)| {
+            a.strip_prefix(&format!("{flag}="))
+                .map(str::to_string)
+                .or_else(|| (a == flag).then(|| argv.get(i + 1).cloned()).flatten())
+        })
+    };
+    let link = value("--link").unwrap_or_else(|| "udpin:127.0.0.1:14560".into());
+    let can = is_can_link(&link);
+    match value("--bus").as_deref() {
+        None => {}
+        Some("can") if !can => {
+            eprintln!(
+                "error: --bus can needs a CAN link (slcan:…, socketcan:IFACE, socketcanfd:IFACE), got --link `{link}`"
+            );
+            return Some(2);
+        }
+        Some("mavlink") if can => {
+            eprintln!("error: --bus mavlink, but --link `{link}` is a CAN link");
+            return Some(2);
+        }
+        Some("can" | "mavlink") => {}
+        Some(other) => {
+            eprintln!("error: --bus `{other}` is not mavlink or can");
+            return Some(2);
+        }
+    }
+    if !can {
         return None;
     }
     use clap::Parser;
-    let args = CanEmulatorArgs::parse_from(argv.iter().filter(|a| !a.starts_with("--bus")));
+    // Drop `--bus X` / `--bus=X` (checked above) before the CAN emulator's own parser.
+    let mut filtered = Vec::with_capacity(argv.len());
+    let mut skip = false;
+    for a in &argv {
+        if skip {
+            skip = false;
+            continue;
+        }
+        if a == "--bus" {
+            skip = true;
+            continue;
+        }
+        if a.starts_with("--bus=") {
+            continue;
+        }
+        filtered.push(a.clone());
+    }
+    let args = CanEmulatorArgs::parse_from(filtered);
     let summary_path = args.summary.clone();
     let rt = match tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -103,6 +103,10 @@ struct Args {
     /// Stop after this many control periods (default: the scenario's duration).
     #[arg(long)]
     max_steps: Option<u64>,
+    /// mavlink or can: the bus the link must be on. Optional, since the link string selects
+    /// it (slcan:…, socketcan:IFACE run the CAN emulator); a mismatch is an error (exit 2).
+    #[arg(long, value_parser = ["mavlink", "can"])]
+    bus: Option<String>,
 }
 
 #[derive(Serialize)]
