@@ -12,12 +12,15 @@
 //! FtcLoop with the augmented Luenberger observer) at the aircraft size, and of the chapter 7
 //! loop (adaptive sliding-mode ASUIO + backstepping on the DC motor, + state feedback on the
 //! lateral aircraft).
-//! `FTC_BENCH_SKIP_DESIGN=1` skips part 1; `FTC_BENCH_ONLY=<strategy>` keeps only that
+//! `FTC_BENCH_SKIP_DESIGN=1` (non-empty) skips part 1; `FTC_BENCH_ONLY=<strategy>` keeps only that
 //! strategy's design rows. Results: docs/bench-strategies.md.
 #![allow(non_snake_case)]
 
 use criterion::Criterion;
-use ftc_gateway::design::simultaneous::{sliding_motion, switching_matrix, Chapter5Model};
+use ftc_gateway::design::lmis::Uncertainty;
+use ftc_gateway::design::simultaneous::{
+    sliding_motion, switching_matrix, theorem_5_2_necessary_norm, Chapter5Model,
+};
 use ftc_gateway::design::{design, Design, DesignOptions, Strategy};
 use ftc_gateway::lmi::testbed::SeededRng;
 use nalgebra::DMatrix;
@@ -29,11 +32,22 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
 
-/// A seeded random plant for chapter 5 (m = 1, matched fault, one sensor fault).
+/// A seeded random plant for chapter 5 (m = 1, matched fault, one sensor fault,
+/// ΔA = M₀F₀N₀ with M₀ = N₀ = 0.1·I): the first seed that meets Assumptions 5.1–5.5, has a
+/// sliding motion with max Re λ < −1e-3 for Y = 0 and (state feedback) meets the necessary
+/// condition of (5.40) (`theorem_5_2_necessary_norm` < 1).
+///
+/// A = 0.5·G/√n − I (G standard normal): the symmetric part of 0.5·G/√n has its spectrum in
+/// about [−0.71, 0.71], so the numerical range of A, and of its compression VᵀAV onto
+/// ker Bᵀ, lies in Re ≤ −0.29 and ‖(sI − VᵀAV)⁻¹‖∞ ≲ 3.4, inside the ≈ 9.9 that (5.40)
+/// needs with these M₀, N₀ and C_sx = I. The earlier family G/√n − 0.5·I spread the
+/// eigenvalues over a unit disc about −0.5; the acceptance loop then kept plants whose
+/// sliding motion sat next to the imaginary axis (−0.018 at 8 states, −0.018 at 16), for
+/// which (5.40)/(5.70) are infeasible (docs/bench-strategies.md).
 fn random_ch5_plant(n: usize, p: usize, seed: u64) -> DesignModel {
     let mut rng = SeededRng::new(seed);
     loop {
-        let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.5;
+        let A = rng.normal_matrix(n, n) * (0.5 / (n as f64).sqrt()) - DMatrix::identity(n, n);
         let B = rng.normal_matrix(n, 1);
         let C = rng.normal_matrix(p, n);
         let mut dm = DesignModel::linear(A, B.clone(), C);
@@ -54,7 +68,15 @@ fn random_ch5_plant(n: usize, p: usize, seed: u64) -> DesignModel {
         let ok = sliding_motion(&model.A, &model.B, &Nx)
             .iter()
             .all(|c| c.re < -1e-3);
-        if ok && model.check_assumptions(p < n).is_ok() {
+        let mut model = model;
+        model.unc = Some(Uncertainty {
+            M: dm.M.clone().unwrap(),
+            N: dm.N.clone().unwrap(),
+        });
+        let necessary = p < n
+            || theorem_5_2_necessary_norm(&model, &DMatrix::zeros(1, n), &DMatrix::identity(n, n))
+                .is_some_and(|h| h < 1.0);
+        if ok && necessary && model.check_assumptions(p < n).is_ok() {
             return dm;
         }
     }
@@ -289,7 +311,8 @@ fn main() {
         .configure_from_args();
     step_cost(&mut c);
     c.final_summary();
-    if std::env::var_os("FTC_BENCH_SKIP_DESIGN").is_none() {
+    // Set and non-empty skips (`FTC_BENCH_SKIP_DESIGN=` alone runs the table).
+    if std::env::var_os("FTC_BENCH_SKIP_DESIGN").is_none_or(|v| v.is_empty()) {
         design_table();
     }
 }

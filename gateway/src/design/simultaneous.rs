@@ -440,6 +440,54 @@ impl Layout {
     }
 }
 
+/// A necessary condition of (5.40), checked before the solve so that an infeasible plant is
+/// reported by its cause instead of by the solver's stall (Clarabel often ends such
+/// problems in NumericalError, not in a certificate of infeasibility).
+///
+/// With V an orthonormal basis of ker Bᵀ and Y₁ = 0 (so Γ₁ = I − BB† = VVᵀ), restrict the
+/// principal block [x | w₁ | z_x] of (5.40) to V: the −BR₁ terms vanish (VᵀB = 0) and
+/// VᵀPΓ₁ = P_⊥Vᵀ with P_⊥ = VᵀPV ≻ 0, **whatever P̂ and β**, so (5.40) requires
+/// `He(P_⊥A_⊥) + P_⊥VᵀM₀M₀ᵀVP_⊥ + Vᵀ(2N₀ᵀN₀ + C_sxᵀC_sx)V ≺ 0`, A_⊥ = VᵀAV (the sliding
+/// motion of s₁ = B†x). By the bounded-real lemma that holds for some P_⊥ ≻ 0 iff A_⊥ is
+/// Hurwitz and `‖[√2N₀; C_sx]V (sI − A_⊥)⁻¹ VᵀM₀‖∞ < 1`. Returns that norm's attained
+/// lower bound (None without uncertainty, with Y₁ ≠ 0, or if A_⊥ is not Hurwitz, which the
+/// sliding-motion check reports).
+pub fn theorem_5_2_necessary_norm(
+    model: &Chapter5Model,
+    Y: &DMatrix<f64>,
+    Csx: &DMatrix<f64>,
+) -> Option<f64> {
+    let u = model.unc.as_ref()?;
+    if Y.amax() != 0.0 {
+        return None;
+    }
+    let n = model.n();
+    if checks::rank(&model.B) >= n {
+        return None;
+    }
+    // ker Bᵀ: the eigenvectors of the projector I − BB† with eigenvalue 1.
+    let Proj = DMatrix::identity(n, n) - &model.B * pinv(&model.B);
+    let e = Proj.symmetric_eigen();
+    let cols: Vec<_> = e
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| **l > 0.5)
+        .map(|(i, _)| e.eigenvectors.column(i).into_owned())
+        .collect();
+    let V = DMatrix::from_columns(&cols);
+    let Aperp = V.transpose() * &model.A * &V;
+    let Cw = checks::vstack(&[&(&u.N * 2f64.sqrt()), Csx]) * &V;
+    let Bw = V.transpose() * &u.M;
+    let sys = StateSpace::strictly_proper(Aperp.clone(), Bw, Cw).ok()?;
+    if crate::certificate::max_real_eigenvalue(&Aperp).ok()? >= 0.0 {
+        return None;
+    }
+    crate::certificate::hinf::hinf_hamiltonian(&sys, 1e-6, 200)
+        .ok()
+        .map(|h| h.lower)
+}
+
 /// The Theorem 5.2 problem (5.49)–(5.51).
 #[derive(Clone, Debug)]
 pub struct Theorem52 {
@@ -1055,6 +1103,21 @@ pub(super) fn design(ctx: &mut Ctx<'_>, feedback: Feedback) -> Result<Design, De
         "sliding motion on s = 0: eigenvalues {{{}}}",
         fmt_complex(&sm)
     ));
+    if feedback == Feedback::State {
+        if let Some(h) = theorem_5_2_necessary_norm(&model, &Y, &Cx) {
+            if h >= 1.0 {
+                return Err(ctx.unsupported(format!(
+                    "(5.40) of Theorem 5.2 is infeasible for this plant: its block [x | w₁ | z_x] restricted to \
+                     ker Bᵀ needs ‖[√2N₀; C_sx]V(sI − VᵀAV)⁻¹VᵀM₀‖∞ < 1 (bounded-real lemma; no P̂, β or R₁ \
+                     enters there), but it is {h:.4}: the sliding motion VᵀAV is too lightly damped for the \
+                     uncertainty M₀, N₀ and the weight C_sx"
+                )));
+            }
+            notes.push(format!(
+                "necessary condition of (5.40) on ker Bᵀ: ‖[√2N₀; C_sx]V(sI − VᵀAV)⁻¹VᵀM₀‖∞ = {h:.4} < 1"
+            ));
+        }
+    }
     let built = match feedback {
         Feedback::State => {
             let ro = ReducedOrder::new(&model).map_err(|e| ctx.unsupported(e))?;
@@ -1577,6 +1640,66 @@ mod tests {
         // N₁ = [0.05 −0.5], Γ₁ = [0 10; 0 1] for Y₁ = [0.5 0.5].
         let N1 = switching_matrix(&model.B, &DMatrix::from_element(1, 2, 0.5));
         assert!((N1[(0, 0)] - 0.05).abs() < 1e-12 && (N1[(0, 1)] + 0.5).abs() < 1e-12);
+    }
+
+    /// A = [−a 0.3; 0.2 −1], B = [0; 1], C = I, M₀ = N₀ = 0.1·I: ker Bᵀ = span e₁, the
+    /// sliding motion is −a and the necessary norm of (5.40) is 0.1·√(1 + 2·0.01)/a.
+    fn lightly_damped_sliding_motion(a: f64) -> DesignModel {
+        use plants::design::{col, mat};
+        let mut dm = DesignModel::linear(
+            mat(&[&[-a, 0.3], &[0.2, -1.0]]),
+            col(&[0.0, 1.0]),
+            DMatrix::identity(2, 2),
+        );
+        dm.D = col(&[0.3, 0.1]);
+        dm.D2 = DMatrix::zeros(2, 1);
+        dm.F = col(&[0.0, 0.5]);
+        dm.fault_names = vec!["fa".into()];
+        dm.Fs = col(&[1.0, -1.0]);
+        dm.sensor_fault_names = vec!["fs".into()];
+        dm.M = Some(DMatrix::identity(2, 2) * 0.1);
+        dm.N = Some(DMatrix::identity(2, 2) * 0.1);
+        dm
+    }
+
+    #[test]
+    fn necessary_condition_of_5_40_matches_the_bounded_real_norm_and_the_solver() {
+        for (a, feasible) in [(0.05, false), (0.5, true)] {
+            let dm = lightly_damped_sliding_motion(a);
+            let unc = Uncertainty {
+                M: dm.M.clone().unwrap(),
+                N: dm.N.clone().unwrap(),
+            };
+            let model = Chapter5Model::new(&dm, Some(unc));
+            let (Y, Csx) = (DMatrix::zeros(1, 2), DMatrix::identity(2, 2));
+            let h = theorem_5_2_necessary_norm(&model, &Y, &Csx).unwrap();
+            let expected = 0.1 * 1.02f64.sqrt() / a;
+            assert!(
+                (h - expected).abs() < 1e-6 * expected,
+                "a = {a}: {h} vs {expected}"
+            );
+            // The solver agrees: (5.49) without the pre-check is infeasible iff h ≥ 1.
+            let ro = ReducedOrder::new(&model).unwrap();
+            let N1 = switching_matrix(&model.B, &Y);
+            let Cse = DMatrix::identity(2, 2) * 0.1;
+            let t = theorem_5_2(&model, &ro, &N1, &Csx, &Cse, 10.0, 1e-7).unwrap();
+            let settings = crate::design::DesignOptions::default().settings();
+            assert_eq!(t.problem.solve(&settings).is_ok(), feasible, "a = {a}");
+            let r = crate::design::design(
+                &dm,
+                "lightly-damped",
+                crate::design::Strategy::SimultaneousState,
+                &Default::default(),
+            );
+            match r {
+                Ok(_) => assert!(feasible, "a = {a}: designed"),
+                Err(e) => {
+                    let e = e.to_string();
+                    assert!(!feasible, "a = {a}: {e}");
+                    assert!(e.contains("(5.40) of Theorem 5.2 is infeasible"), "{e}");
+                }
+            }
+        }
     }
 
     #[test]
