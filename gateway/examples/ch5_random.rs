@@ -63,7 +63,7 @@ fn main() {
     };
     std::fs::write(out.join("plant.json"), serde_json::to_string(&dm).unwrap()).unwrap();
     let t0 = std::time::Instant::now();
-    match design_with(&dm, "random", s, &DesignOptions::default(), Some(&out)) {
+    match design_with(&dm, &a[1], s, &DesignOptions::default(), Some(&out)) {
         Ok(d) => {
             println!(
                 "OK in {:.3}s gamma {:?}",

@@ -32,6 +32,13 @@
 //!   (5.32)/(5.66), and u_n is left the bounded remainder (d, ΔAx, estimation error).
 //!   The gains file stores that K. [`sliding_motion`] explains the second departure
 //!   (a Hurwitz sliding motion is required, so the default Y is 0).
+//! - **Necessary conditions before the solve.** On ker Bᵀ the −BR₁ / −BX₁ terms of
+//!   (5.40)/(5.70) vanish, so their [x | w₁ | z_x] block restricted there must be
+//!   negative definite on its own (a bounded-real norm < 1; an LMI in P_o for (5.70) when
+//!   that norm is ≥ 1). A plant that fails it is refused by name ([`theorem_5_2_necessary_norm`],
+//!   [`theorem_5_3_necessary_t`]): Clarabel ends such problems in NumericalError or
+//!   AlmostPrimalInfeasible, not with a certificate (measured on random 8/16-state plants
+//!   and the aircraft, docs/bench-strategies.md).
 //! - **State feedback needs the state.** Theorem 5.2 feeds back x; the loop uses
 //!   `x̂ = C†(y − F_s f̂_s)` (the corrected measurement y_c of (5.37)), so C must have full
 //!   column rank.
@@ -457,25 +464,23 @@ pub fn theorem_5_2_necessary_norm(
     Y: &DMatrix<f64>,
     Csx: &DMatrix<f64>,
 ) -> Option<f64> {
-    let u = model.unc.as_ref()?;
     if Y.amax() != 0.0 {
         return None;
     }
+    ker_bt_norm(model, Csx)
+}
+
+/// `‖[√2N₀; C_x]V(sI − VᵀAV)⁻¹VᵀM₀‖∞` (attained lower bound) for V = ker Bᵀ; None without
+/// uncertainty, for m = n, or if VᵀAV is not Hurwitz. For Theorem 5.3 a value < 1 proves its
+/// block [x | w₁ | z_x] on ker Bᵀ feasible (VᵀΓ₂ = Vᵀ, take P_o = VP_⊥Vᵀ + c·BBᵀ), so the LMI
+/// test of [`theorem_5_3_necessary_t`] is needed only when it is ≥ 1.
+fn ker_bt_norm(model: &Chapter5Model, Csx: &DMatrix<f64>) -> Option<f64> {
+    let u = model.unc.as_ref()?;
     let n = model.n();
     if checks::rank(&model.B) >= n {
         return None;
     }
-    // ker Bᵀ: the eigenvectors of the projector I − BB† with eigenvalue 1.
-    let Proj = DMatrix::identity(n, n) - &model.B * pinv(&model.B);
-    let e = Proj.symmetric_eigen();
-    let cols: Vec<_> = e
-        .eigenvalues
-        .iter()
-        .enumerate()
-        .filter(|(_, l)| **l > 0.5)
-        .map(|(i, _)| e.eigenvectors.column(i).into_owned())
-        .collect();
-    let V = DMatrix::from_columns(&cols);
+    let V = kernel_of_transpose(&model.B);
     let Aperp = V.transpose() * &model.A * &V;
     let Cw = checks::vstack(&[&(&u.N * 2f64.sqrt()), Csx]) * &V;
     let Bw = V.transpose() * &u.M;
@@ -486,6 +491,75 @@ pub fn theorem_5_2_necessary_norm(
     crate::certificate::hinf::hinf_hamiltonian(&sys, 1e-6, 200)
         .ok()
         .map(|h| h.lower)
+}
+
+/// An orthonormal basis of ker Bᵀ: the eigenvectors of the projector I − BB† with
+/// eigenvalue 1 (B of full column rank m < n).
+fn kernel_of_transpose(B: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = B.nrows();
+    let Proj = DMatrix::identity(n, n) - B * pinv(B);
+    let e = Proj.symmetric_eigen();
+    let cols: Vec<_> = e
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| **l > 0.5)
+        .map(|(i, _)| e.eigenvectors.column(i).into_owned())
+        .collect();
+    DMatrix::from_columns(&cols)
+}
+
+/// The same necessary condition for (5.70) (Theorem 5.3): the block [x | w₁ | z_x]
+/// restricted to V (ker Bᵀ, where −BX₁ vanishes) must be negative definite for some
+/// P_o ≻ 0. Here P_o stays a general matrix (VᵀP_oΓ₂ does not factor without P_oB = BP̂_o),
+/// so the test is the small LMI `max t` s.t. P_o ⪰ margin·I, t ≤ 1,
+/// `[Vᵀ(He(P_oΓ₂A) + 2N₀ᵀN₀ + C_oxᵀC_ox)V, VᵀP_oΓ₂M₀; ★, −I] ⪯ −t·I`; t* < 0 means (5.70) is
+/// infeasible whatever X₁, X₂, X₃, P̂_o and β. Returns t* (None without uncertainty or
+/// when the small problem is not solved).
+pub fn theorem_5_3_necessary_t(
+    model: &Chapter5Model,
+    N2: &DMatrix<f64>,
+    Cox: &DMatrix<f64>,
+    margin: f64,
+    settings: &crate::lmi::SolverSettings,
+) -> Option<f64> {
+    let u = model.unc.as_ref()?;
+    let n = model.n();
+    if checks::rank(&model.B) >= n {
+        return None;
+    }
+    let V = kernel_of_transpose(&model.B);
+    let (k, rm) = (V.ncols(), u.M.ncols());
+    let Vt = V.transpose();
+    let G2 = DMatrix::identity(n, n) - &model.B * N2 * &model.C;
+    let mut pr = Problem::new("necessary block of (5.70) on ker Bᵀ");
+    let P = pr.symmetric("Po", n).ok()?;
+    let t = pr.scalar("t").ok()?;
+    pr.add_positive_definite("Po ≻ 0", family::POSITIVITY, P, margin)
+        .ok()?;
+    let c11 = &Vt * (u.N.transpose() * &u.N * 2.0 + Cox.transpose() * Cox) * &V;
+    let b11 = he(P * &(&G2 * &model.A)).left_mul(&Vt).right_mul(&V)
+        + Expr::from(c11)
+        + t.times_identity(k);
+    let b12 = (P * &(&G2 * &u.M)).left_mul(&Vt);
+    let b22 = -Expr::identity(rm) + t.times_identity(rm);
+    let bm = BlockMatrix::with_sizes(&[k, rm])
+        .names(&["x on ker Bᵀ", "w1"])
+        .block(0, 0, b11)
+        .block(0, 1, b12)
+        .block(1, 1, b22);
+    pr.add_negative_semidefinite("block of (5.70)", family::THEOREM_5_3, bm)
+        .ok()?;
+    pr.add_scalar_inequality(
+        "t ≤ 1",
+        family::THEOREM_5_3,
+        t.expr(),
+        crate::lmi::Inequality::LessEq,
+        1.0,
+    )
+    .ok()?;
+    pr.maximize(t).ok()?;
+    pr.solve(settings).ok()?.scalar(t).ok()
 }
 
 /// The Theorem 5.2 problem (5.49)–(5.51).
@@ -1118,6 +1192,28 @@ pub(super) fn design(ctx: &mut Ctx<'_>, feedback: Feedback) -> Result<Design, De
             ));
         }
     }
+    let cheap_ok = ker_bt_norm(&model, &Cx).is_some_and(|h| h < 1.0);
+    if feedback == Feedback::Output && cheap_ok {
+        notes.push(
+            "necessary condition of (5.70) on ker Bᵀ holds: ‖[√2N₀; C_ox]V(sI − VᵀAV)⁻¹VᵀM₀‖∞ < 1"
+                .into(),
+        );
+    } else if feedback == Feedback::Output {
+        let N2 = switching_matrix(&(&model.C * &model.B), &Y);
+        if let Some(t) = theorem_5_3_necessary_t(&model, &N2, &Cx, margin, &ctx.settings) {
+            if t < -1e-3 {
+                return Err(ctx.unsupported(format!(
+                    "(5.70) of Theorem 5.3 is infeasible for this plant: its block [x | w₁ | z_x] restricted to \
+                     ker Bᵀ (where −BX₁ vanishes) cannot be made negative definite by any P_o ≻ 0 \
+                     (max t with the block ⪯ −t·I is {t:.4}); the loop on ker Bᵀ is too lightly damped \
+                     for the uncertainty M₀, N₀ and the weight C_ox"
+                )));
+            }
+            notes.push(format!(
+                "necessary condition of (5.70) on ker Bᵀ: max t with its [x | w₁ | z_x] block ⪯ −t·I is {t:.4} ≥ 0"
+            ));
+        }
+    }
     let built = match feedback {
         Feedback::State => {
             let ro = ReducedOrder::new(&model).map_err(|e| ctx.unsupported(e))?;
@@ -1685,6 +1781,9 @@ mod tests {
             let t = theorem_5_2(&model, &ro, &N1, &Csx, &Cse, 10.0, 1e-7).unwrap();
             let settings = crate::design::DesignOptions::default().settings();
             assert_eq!(t.problem.solve(&settings).is_ok(), feasible, "a = {a}");
+            // With C = I the (5.70) block on ker Bᵀ is the same one: t* < 0 iff h ≥ 1.
+            let ts = theorem_5_3_necessary_t(&model, &N1, &Csx, 1e-7, &settings).unwrap();
+            assert_eq!(ts >= 0.0, feasible, "a = {a}: t* = {ts}");
             let r = crate::design::design(
                 &dm,
                 "lightly-damped",
