@@ -1192,7 +1192,8 @@ pub(super) fn design(ctx: &mut Ctx<'_>, feedback: Feedback) -> Result<Design, De
             ));
         }
     }
-    let cheap_ok = ker_bt_norm(&model, &Cx).is_some_and(|h| h < 1.0);
+    let cheap_ok =
+        feedback == Feedback::Output && ker_bt_norm(&model, &Cx).is_some_and(|h| h < 1.0);
     if feedback == Feedback::Output && cheap_ok {
         notes.push(
             "necessary condition of (5.70) on ker Bᵀ holds: ‖[√2N₀; C_ox]V(sI − VᵀAV)⁻¹VᵀM₀‖∞ < 1"
