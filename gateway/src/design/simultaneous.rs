@@ -32,6 +32,13 @@
 //!   (5.32)/(5.66), and u_n is left the bounded remainder (d, ΔAx, estimation error).
 //!   The gains file stores that K. [`sliding_motion`] explains the second departure
 //!   (a Hurwitz sliding motion is required, so the default Y is 0).
+//! - **Necessary conditions before the solve.** On ker Bᵀ the −BR₁ / −BX₁ terms of
+//!   (5.40)/(5.70) vanish, so their [x | w₁ | z_x] block restricted there must be
+//!   negative definite on its own (a bounded-real norm < 1; an LMI in P_o for (5.70) when
+//!   that norm is ≥ 1). A plant that fails it is refused by name ([`theorem_5_2_necessary_norm`],
+//!   [`theorem_5_3_necessary_t`]): Clarabel ends such problems in NumericalError or
+//!   AlmostPrimalInfeasible, not with a certificate (measured on random 8/16-state plants
+//!   and the aircraft, docs/bench-strategies.md).
 //! - **State feedback needs the state.** Theorem 5.2 feeds back x; the loop uses
 //!   `x̂ = C†(y − F_s f̂_s)` (the corrected measurement y_c of (5.37)), so C must have full
 //!   column rank.
@@ -438,6 +445,121 @@ impl Layout {
     fn matrix(&self) -> BlockMatrix {
         BlockMatrix::with_sizes(&self.sizes).names(&self.names)
     }
+}
+
+/// A necessary condition of (5.40), checked before the solve so that an infeasible plant is
+/// reported by its cause instead of by the solver's stall (Clarabel often ends such
+/// problems in NumericalError, not in a certificate of infeasibility).
+///
+/// With V an orthonormal basis of ker Bᵀ and Y₁ = 0 (so Γ₁ = I − BB† = VVᵀ), restrict the
+/// principal block [x | w₁ | z_x] of (5.40) to V: the −BR₁ terms vanish (VᵀB = 0) and
+/// VᵀPΓ₁ = P_⊥Vᵀ with P_⊥ = VᵀPV ≻ 0, **whatever P̂ and β**, so (5.40) requires
+/// `He(P_⊥A_⊥) + P_⊥VᵀM₀M₀ᵀVP_⊥ + Vᵀ(2N₀ᵀN₀ + C_sxᵀC_sx)V ≺ 0`, A_⊥ = VᵀAV (the sliding
+/// motion of s₁ = B†x). By the bounded-real lemma that holds for some P_⊥ ≻ 0 iff A_⊥ is
+/// Hurwitz and `‖[√2N₀; C_sx]V (sI − A_⊥)⁻¹ VᵀM₀‖∞ < 1`. Returns that norm's attained
+/// lower bound (None without uncertainty, with Y₁ ≠ 0, or if A_⊥ is not Hurwitz, which the
+/// sliding-motion check reports).
+pub fn theorem_5_2_necessary_norm(
+    model: &Chapter5Model,
+    Y: &DMatrix<f64>,
+    Csx: &DMatrix<f64>,
+) -> Option<f64> {
+    if Y.amax() != 0.0 {
+        return None;
+    }
+    ker_bt_norm(model, Csx)
+}
+
+/// `‖[√2N₀; C_x]V(sI − VᵀAV)⁻¹VᵀM₀‖∞` (attained lower bound) for V = ker Bᵀ; None without
+/// uncertainty, for m = n, or if VᵀAV is not Hurwitz. For Theorem 5.3 a value < 1 proves its
+/// block [x | w₁ | z_x] on ker Bᵀ feasible (VᵀΓ₂ = Vᵀ, take P_o = VP_⊥Vᵀ + c·BBᵀ), so the LMI
+/// test of [`theorem_5_3_necessary_t`] is needed only when it is ≥ 1.
+fn ker_bt_norm(model: &Chapter5Model, Csx: &DMatrix<f64>) -> Option<f64> {
+    let u = model.unc.as_ref()?;
+    let n = model.n();
+    if checks::rank(&model.B) >= n {
+        return None;
+    }
+    let V = kernel_of_transpose(&model.B);
+    let Aperp = V.transpose() * &model.A * &V;
+    let Cw = checks::vstack(&[&(&u.N * 2f64.sqrt()), Csx]) * &V;
+    let Bw = V.transpose() * &u.M;
+    let sys = StateSpace::strictly_proper(Aperp.clone(), Bw, Cw).ok()?;
+    if crate::certificate::max_real_eigenvalue(&Aperp).ok()? >= 0.0 {
+        return None;
+    }
+    crate::certificate::hinf::hinf_hamiltonian(&sys, 1e-6, 200)
+        .ok()
+        .map(|h| h.lower)
+}
+
+/// An orthonormal basis of ker Bᵀ: the eigenvectors of the projector I − BB† with
+/// eigenvalue 1 (B of full column rank m < n).
+fn kernel_of_transpose(B: &DMatrix<f64>) -> DMatrix<f64> {
+    let n = B.nrows();
+    let Proj = DMatrix::identity(n, n) - B * pinv(B);
+    let e = Proj.symmetric_eigen();
+    let cols: Vec<_> = e
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .filter(|(_, l)| **l > 0.5)
+        .map(|(i, _)| e.eigenvectors.column(i).into_owned())
+        .collect();
+    DMatrix::from_columns(&cols)
+}
+
+/// The same necessary condition for (5.70) (Theorem 5.3): the block [x | w₁ | z_x]
+/// restricted to V (ker Bᵀ, where −BX₁ vanishes) must be negative definite for some
+/// P_o ≻ 0. Here P_o stays a general matrix (VᵀP_oΓ₂ does not factor without P_oB = BP̂_o),
+/// so the test is the small LMI `max t` s.t. P_o ⪰ margin·I, t ≤ 1,
+/// `[Vᵀ(He(P_oΓ₂A) + 2N₀ᵀN₀ + C_oxᵀC_ox)V, VᵀP_oΓ₂M₀; ★, −I] ⪯ −t·I`; t* < 0 means (5.70) is
+/// infeasible whatever X₁, X₂, X₃, P̂_o and β. Returns t* (None without uncertainty or
+/// when the small problem is not solved).
+pub fn theorem_5_3_necessary_t(
+    model: &Chapter5Model,
+    N2: &DMatrix<f64>,
+    Cox: &DMatrix<f64>,
+    margin: f64,
+    settings: &crate::lmi::SolverSettings,
+) -> Option<f64> {
+    let u = model.unc.as_ref()?;
+    let n = model.n();
+    if checks::rank(&model.B) >= n {
+        return None;
+    }
+    let V = kernel_of_transpose(&model.B);
+    let (k, rm) = (V.ncols(), u.M.ncols());
+    let Vt = V.transpose();
+    let G2 = DMatrix::identity(n, n) - &model.B * N2 * &model.C;
+    let mut pr = Problem::new("necessary block of (5.70) on ker Bᵀ");
+    let P = pr.symmetric("Po", n).ok()?;
+    let t = pr.scalar("t").ok()?;
+    pr.add_positive_definite("Po ≻ 0", family::POSITIVITY, P, margin)
+        .ok()?;
+    let c11 = &Vt * (u.N.transpose() * &u.N * 2.0 + Cox.transpose() * Cox) * &V;
+    let b11 = he(P * &(&G2 * &model.A)).left_mul(&Vt).right_mul(&V)
+        + Expr::from(c11)
+        + t.times_identity(k);
+    let b12 = (P * &(&G2 * &u.M)).left_mul(&Vt);
+    let b22 = -Expr::identity(rm) + t.times_identity(rm);
+    let bm = BlockMatrix::with_sizes(&[k, rm])
+        .names(&["x on ker Bᵀ", "w1"])
+        .block(0, 0, b11)
+        .block(0, 1, b12)
+        .block(1, 1, b22);
+    pr.add_negative_semidefinite("block of (5.70)", family::THEOREM_5_3, bm)
+        .ok()?;
+    pr.add_scalar_inequality(
+        "t ≤ 1",
+        family::THEOREM_5_3,
+        t.expr(),
+        crate::lmi::Inequality::LessEq,
+        1.0,
+    )
+    .ok()?;
+    pr.maximize(t).ok()?;
+    pr.solve(settings).ok()?.scalar(t).ok()
 }
 
 /// The Theorem 5.2 problem (5.49)–(5.51).
@@ -1055,6 +1177,44 @@ pub(super) fn design(ctx: &mut Ctx<'_>, feedback: Feedback) -> Result<Design, De
         "sliding motion on s = 0: eigenvalues {{{}}}",
         fmt_complex(&sm)
     ));
+    if feedback == Feedback::State {
+        if let Some(h) = theorem_5_2_necessary_norm(&model, &Y, &Cx) {
+            if h >= 1.0 {
+                return Err(ctx.unsupported(format!(
+                    "(5.40) of Theorem 5.2 is infeasible for this plant: its block [x | w₁ | z_x] restricted to \
+                     ker Bᵀ needs ‖[√2N₀; C_sx]V(sI − VᵀAV)⁻¹VᵀM₀‖∞ < 1 (bounded-real lemma; no P̂, β or R₁ \
+                     enters there), but it is {h:.4}: the sliding motion VᵀAV is too lightly damped for the \
+                     uncertainty M₀, N₀ and the weight C_sx"
+                )));
+            }
+            notes.push(format!(
+                "necessary condition of (5.40) on ker Bᵀ: ‖[√2N₀; C_sx]V(sI − VᵀAV)⁻¹VᵀM₀‖∞ = {h:.4} < 1"
+            ));
+        }
+    }
+    let cheap_ok =
+        feedback == Feedback::Output && ker_bt_norm(&model, &Cx).is_some_and(|h| h < 1.0);
+    if feedback == Feedback::Output && cheap_ok {
+        notes.push(
+            "necessary condition of (5.70) on ker Bᵀ holds: ‖[√2N₀; C_ox]V(sI − VᵀAV)⁻¹VᵀM₀‖∞ < 1"
+                .into(),
+        );
+    } else if feedback == Feedback::Output {
+        let N2 = switching_matrix(&(&model.C * &model.B), &Y);
+        if let Some(t) = theorem_5_3_necessary_t(&model, &N2, &Cx, margin, &ctx.settings) {
+            if t < -1e-3 {
+                return Err(ctx.unsupported(format!(
+                    "(5.70) of Theorem 5.3 is infeasible for this plant: its block [x | w₁ | z_x] restricted to \
+                     ker Bᵀ (where −BX₁ vanishes) cannot be made negative definite by any P_o ≻ 0 \
+                     (max t with the block ⪯ −t·I is {t:.4}); the loop on ker Bᵀ is too lightly damped \
+                     for the uncertainty M₀, N₀ and the weight C_ox"
+                )));
+            }
+            notes.push(format!(
+                "necessary condition of (5.70) on ker Bᵀ: max t with its [x | w₁ | z_x] block ⪯ −t·I is {t:.4} ≥ 0"
+            ));
+        }
+    }
     let built = match feedback {
         Feedback::State => {
             let ro = ReducedOrder::new(&model).map_err(|e| ctx.unsupported(e))?;
@@ -1577,6 +1737,69 @@ mod tests {
         // N₁ = [0.05 −0.5], Γ₁ = [0 10; 0 1] for Y₁ = [0.5 0.5].
         let N1 = switching_matrix(&model.B, &DMatrix::from_element(1, 2, 0.5));
         assert!((N1[(0, 0)] - 0.05).abs() < 1e-12 && (N1[(0, 1)] + 0.5).abs() < 1e-12);
+    }
+
+    /// A = [−a 0.3; 0.2 −1], B = [0; 1], C = I, M₀ = N₀ = 0.1·I: ker Bᵀ = span e₁, the
+    /// sliding motion is −a and the necessary norm of (5.40) is 0.1·√(1 + 2·0.01)/a.
+    fn lightly_damped_sliding_motion(a: f64) -> DesignModel {
+        use plants::design::{col, mat};
+        let mut dm = DesignModel::linear(
+            mat(&[&[-a, 0.3], &[0.2, -1.0]]),
+            col(&[0.0, 1.0]),
+            DMatrix::identity(2, 2),
+        );
+        dm.D = col(&[0.3, 0.1]);
+        dm.D2 = DMatrix::zeros(2, 1);
+        dm.F = col(&[0.0, 0.5]);
+        dm.fault_names = vec!["fa".into()];
+        dm.Fs = col(&[1.0, -1.0]);
+        dm.sensor_fault_names = vec!["fs".into()];
+        dm.M = Some(DMatrix::identity(2, 2) * 0.1);
+        dm.N = Some(DMatrix::identity(2, 2) * 0.1);
+        dm
+    }
+
+    #[test]
+    fn necessary_condition_of_5_40_matches_the_bounded_real_norm_and_the_solver() {
+        for (a, feasible) in [(0.05, false), (0.5, true)] {
+            let dm = lightly_damped_sliding_motion(a);
+            let unc = Uncertainty {
+                M: dm.M.clone().unwrap(),
+                N: dm.N.clone().unwrap(),
+            };
+            let model = Chapter5Model::new(&dm, Some(unc));
+            let (Y, Csx) = (DMatrix::zeros(1, 2), DMatrix::identity(2, 2));
+            let h = theorem_5_2_necessary_norm(&model, &Y, &Csx).unwrap();
+            let expected = 0.1 * 1.02f64.sqrt() / a;
+            assert!(
+                (h - expected).abs() < 1e-6 * expected,
+                "a = {a}: {h} vs {expected}"
+            );
+            // The solver agrees: (5.49) without the pre-check is infeasible iff h ≥ 1.
+            let ro = ReducedOrder::new(&model).unwrap();
+            let N1 = switching_matrix(&model.B, &Y);
+            let Cse = DMatrix::identity(2, 2) * 0.1;
+            let t = theorem_5_2(&model, &ro, &N1, &Csx, &Cse, 10.0, 1e-7).unwrap();
+            let settings = crate::design::DesignOptions::default().settings();
+            assert_eq!(t.problem.solve(&settings).is_ok(), feasible, "a = {a}");
+            // With C = I the (5.70) block on ker Bᵀ is the same one: t* < 0 iff h ≥ 1.
+            let ts = theorem_5_3_necessary_t(&model, &N1, &Csx, 1e-7, &settings).unwrap();
+            assert_eq!(ts >= 0.0, feasible, "a = {a}: t* = {ts}");
+            let r = crate::design::design(
+                &dm,
+                "lightly-damped",
+                crate::design::Strategy::SimultaneousState,
+                &Default::default(),
+            );
+            match r {
+                Ok(_) => assert!(feasible, "a = {a}: designed"),
+                Err(e) => {
+                    let e = e.to_string();
+                    assert!(!feasible, "a = {a}: {e}");
+                    assert!(e.contains("(5.40) of Theorem 5.2 is infeasible"), "{e}");
+                }
+            }
+        }
     }
 
     #[test]
