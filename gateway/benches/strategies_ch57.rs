@@ -103,6 +103,39 @@ fn random_ch7_plant(n: usize, seed: u64) -> DesignModel {
     }
 }
 
+/// A seeded random plant for chapter 6 (the family of tests/ch6_decoupling.rs: m = n/4,
+/// p = n/2, two disturbances, F = first column of B, ΔA = 0.1·F₀·0.1): the first of six
+/// seeds that Algorithm 6.1 designs, or the last tried with the reason it was refused.
+fn random_ch6_plant(n: usize) -> (DesignModel, Option<String>) {
+    let mut why = None;
+    let mut last = None;
+    for seed in 0..6u64 {
+        let mut rng = SeededRng::new(70 + 13 * n as u64 + seed);
+        let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
+        let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.3;
+        let B = rng.normal_matrix(n, m);
+        let C = rng.normal_matrix(p, n);
+        let mut dm = DesignModel::linear(A, B.clone(), C);
+        dm.D = rng.normal_matrix(n, l) * 0.5;
+        dm.D2 = DMatrix::zeros(p, l);
+        dm.F = B.columns(0, 1).into_owned();
+        dm.fault_names = vec!["fa".into()];
+        dm.M = Some(DMatrix::identity(n, n) * 0.1);
+        dm.N = Some(DMatrix::identity(n, n) * 0.1);
+        match design(
+            &dm,
+            "random",
+            Strategy::RobustDecoupling,
+            &DesignOptions::default(),
+        ) {
+            Ok(_) => return (dm, None),
+            Err(e) => why = Some(e.to_string()),
+        }
+        last = Some(dm);
+    }
+    (last.unwrap(), why)
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
     v[v.len() / 2]
@@ -169,8 +202,18 @@ fn design_table() {
         ));
     }
     // FTC_BENCH_ONLY=<strategy>: only that strategy's rows.
-    if let Ok(only) = std::env::var("FTC_BENCH_ONLY") {
+    let only = std::env::var("FTC_BENCH_ONLY").ok();
+    if let Some(only) = &only {
         cases.retain(|(_, _, s)| s.name() == only);
+    }
+    if only.as_deref().is_none_or(|o| o == "robust-decoupling") {
+        for n in [4usize, 8, 16, 24] {
+            let (dm, why) = random_ch6_plant(n);
+            if let Some(w) = why {
+                println!("random-{n} robust-decoupling: no seed of six designs ({w})");
+            }
+            cases.push((format!("random-{n}"), dm, Strategy::RobustDecoupling));
+        }
     }
     let mut rows = Vec::new();
     for (name, dm, s) in &cases {
