@@ -18,6 +18,7 @@ fn main() {
         direct_solve_method: method,
         chordal_decomposition: std::env::var_os("NOCHORDAL").is_none(),
         iterative_refinement: std::env::var_os("NOREFINE").is_none(),
+        max_threads: std::env::var("THREADS").map_or(1, |t| t.parse().unwrap()),
         ..SolverSettings::default()
     };
     let plant = random_synthesis_plant(n, 2000 + n as u64);

@@ -1111,9 +1111,11 @@ fn monitor_mode_estimates_a_foreign_loop_and_never_commands() {
         "monitor never commands: {g}"
     );
     assert_eq!(g["steps"], 20000, "{g}");
-    // (> 19 900 on a quiet machine; the bound leaves room for a loaded CI runner.)
+    // Every command meets its measurement even when the two sockets' streams interleave
+    // out of order (the reorder window of hil::period): 20 000 of 20 000 measured, also
+    // with three CPU hogs beside the test. Before the window a loaded run lost 4 801.
     assert!(
-        g["stats"]["baselines"].as_u64().unwrap() > 15000,
+        g["stats"]["baselines"].as_u64().unwrap() >= 19_990,
         "the controller's commands drive the observer: {g}"
     );
     // No HIL_ACTUATOR_CONTROLS in anything the gateway sent.
@@ -1127,12 +1129,10 @@ fn monitor_mode_estimates_a_foreign_loop_and_never_commands() {
         ours, 0,
         "HIL_ACTUATOR_CONTROLS from the gateway's system id"
     );
-    // The link order held: almost every command met its measurement. Some still lose the
-    // race when the loop is descheduled between the two sockets' reads: < 200 of 20 000 on
-    // a quiet machine, 784 with two release builds running beside this test.
     assert!(
-        g["stats"]["stale_baselines"].as_u64().unwrap() < 2000,
-        "commands overtaken by the next measurement: {g}"
+        g["stats"]["stale_baselines"].as_u64().unwrap() <= 10
+            && g["stats"]["unanswered_periods"].as_u64().unwrap() <= 10,
+        "commands that missed their measurement: {g}"
     );
     let truth = csv(&dir.join("truth.csv"));
     let lp = csv(&dir.join("loop.csv"));

@@ -808,7 +808,8 @@ impl CanGateway {
                 self.send_command(out);
                 self.finish_period(out);
             }
-            MeasurementOutcome::AwaitController => {}
+            // (Deferred only with a reorder window, which one bus does not need.)
+            MeasurementOutcome::AwaitController | MeasurementOutcome::Deferred => {}
             MeasurementOutcome::Completed => self.finish_period(out),
         }
         self.sync_counts();

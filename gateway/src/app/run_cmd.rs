@@ -576,7 +576,7 @@ pub async fn run(args: &RunArgs, mut p: Prepared) -> Result<RunReport> {
                 }
             }
         }
-        if let Some(row) = p.core.take_row() {
+        while let Some(row) = p.core.take_row() {
             if let Some(w) = csv.as_mut() {
                 if rows.is_multiple_of(csv_every) {
                     write_row(w, row).context("writing the loop CSV")?;

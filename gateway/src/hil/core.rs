@@ -28,7 +28,9 @@
 use super::config::{ClockMode, GatewayConfig, Mode};
 use super::failsafe::{Failsafe, Transition};
 pub use super::period::Law;
-use super::period::{CommandOutcome, ControllerEvent, MeasurementOutcome, PeriodLoop};
+use super::period::{
+    CommandOutcome, ControllerEvent, MeasurementOutcome, PeriodLoop, MONITOR_WINDOW,
+};
 use super::threshold::{Crossing, Threshold};
 use bus::clock::{LockstepClock, Tick};
 use bus::codec::{Encoder, Frame, MAX_FRAME};
@@ -84,6 +86,12 @@ pub struct GatewayStats {
     pub baselines: u64,
     /// Baselines for another period (dropped).
     pub stale_baselines: u64,
+    /// Monitor in lockstep: measurements that overtook the previous period's command on
+    /// the other link and waited for it (the observer still took them in order).
+    pub deferred_measurements: u64,
+    /// Periods that ended without the controller's command (the observer took the last
+    /// applied one).
+    pub unanswered_periods: u64,
     /// Frames forwarded unchanged between the links (augment).
     pub forwarded: u64,
     /// NAMED_VALUE_FLOAT messages sent.
@@ -143,8 +151,10 @@ pub struct GatewayCore {
     next_heartbeat_ns: u64,
     next_failsafe_ns: u64,
     hil_warned: bool,
+    /// Rows of completed periods not yet taken (flat, `rows_ready` of them).
     row: Vec<f64>,
-    row_ready: bool,
+    rows_ready: usize,
+    rows_taken: usize,
     /// What was counted.
     pub stats: GatewayStats,
     /// STATUSTEXT messages sent (first 1000), for the report.
@@ -200,7 +210,7 @@ impl GatewayCore {
             .map(|i| s.cfg.neutral.get(&i.name).copied().unwrap_or(0.0))
             .collect();
         let timeout = (s.cfg.timeout_periods as u64 * s.dt_ns).max(20_000_000);
-        let period = PeriodLoop::new(
+        let mut period = PeriodLoop::new(
             s.cfg.mode,
             s.cfg.clock,
             s.law,
@@ -209,6 +219,9 @@ impl GatewayCore {
             neutral.clone(),
             timeout,
         );
+        // Monitor reads the plant's and the controller's streams from two sockets (or
+        // two senders on one): they interleave out of causal order under load.
+        period.set_reorder_window(MONITOR_WINDOW);
         let nsig = signal_names.len();
         let ncols = 1 + p + 3 * m + nsig + 2;
         GatewayCore {
@@ -234,8 +247,9 @@ impl GatewayCore {
             next_heartbeat_ns: 0,
             next_failsafe_ns: u64::MAX,
             hil_warned: false,
-            row: Vec::with_capacity(ncols),
-            row_ready: false,
+            row: Vec::with_capacity(ncols * (MONITOR_WINDOW + 2)),
+            rows_ready: 0,
+            rows_taken: 0,
             stats: GatewayStats::default(),
             announcements: Vec::new(),
             map: s.map,
@@ -295,13 +309,16 @@ impl GatewayCore {
         c
     }
 
-    /// The row of the period just completed, once (then `None` until the next).
+    /// The rows of the periods completed since the last call, oldest first, each once
+    /// (more than one when a command released deferred measurements, monitor).
     pub fn take_row(&mut self) -> Option<&[f64]> {
-        if !self.row_ready {
+        if self.rows_taken == self.rows_ready {
             return None;
         }
-        self.row_ready = false;
-        Some(&self.row)
+        let w = self.row.len() / self.rows_ready;
+        let i = self.rows_taken;
+        self.rows_taken += 1;
+        Some(&self.row[i * w..(i + 1) * w])
     }
 
     /// The next frame to send.
@@ -547,6 +564,8 @@ impl GatewayCore {
         self.stats.baselines = c.baselines;
         self.stats.stale_baselines = c.stale_baselines;
         self.stats.saturated_commands = c.saturated_commands;
+        self.stats.deferred_measurements = c.deferred_measurements;
+        self.stats.unanswered_periods = c.unanswered_periods;
     }
 
     fn complete_period(&mut self, ts: u64) {
@@ -594,8 +613,11 @@ impl GatewayCore {
                 }
             }
         }
-        self.row.clear();
-        self.row.push(self.clock.now_ns() as f64 * 1e-9);
+        if self.rows_taken == self.rows_ready {
+            self.row.clear();
+            (self.rows_taken, self.rows_ready) = (0, 0);
+        }
+        self.row.push(self.period.period_time().0 as f64 * 1e-9);
         self.row.extend_from_slice(self.period.y());
         self.row.extend_from_slice(self.period.baseline());
         self.row.extend_from_slice(self.period.compensation());
@@ -604,7 +626,7 @@ impl GatewayCore {
         self.row.push(self.in_failsafe() as u8 as f64);
         self.row
             .push((self.plant_data.state() == LinkState::Up) as u8 as f64);
-        self.row_ready = true;
+        self.rows_ready += 1;
     }
 
     /// A message from the plant link (`raw`: its frame, for forwarding).
@@ -716,6 +738,17 @@ impl GatewayCore {
                 }
             }
             MeasurementOutcome::Completed => self.complete_period(ts),
+            MeasurementOutcome::Deferred => self.sync_counts(),
+        }
+        self.resume_deferred(ts);
+    }
+
+    /// Monitor in lockstep: the measurements a completed (or given-up) period released.
+    fn resume_deferred(&mut self, ts: u64) {
+        while let Some(o) = self.period.resume_deferred() {
+            if o == MeasurementOutcome::Completed {
+                self.complete_period(ts);
+            }
         }
     }
 
@@ -756,7 +789,10 @@ impl GatewayCore {
                 self.controller_events(ts);
                 match outcome {
                     CommandOutcome::Stale | CommandOutcome::Early => self.sync_counts(),
-                    CommandOutcome::Completed => self.complete_period(ts),
+                    CommandOutcome::Completed => {
+                        self.complete_period(ts);
+                        self.resume_deferred(ts);
+                    }
                     CommandOutcome::Command => {
                         self.send_command(meta.time_usec, ts, false);
                         self.complete_period(ts);
