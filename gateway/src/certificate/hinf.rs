@@ -115,12 +115,13 @@ pub enum HinfNorm {
     },
 }
 
-/// Frequency-response evaluator through the Hessenberg form A = Q H Qᵀ.
+/// Frequency-response evaluator through the Hessenberg form A = Q H Qᵀ (C Q and D kept
+/// complex, so one evaluation allocates only its working matrices).
 pub(crate) struct FrequencyResponse {
     H: DMatrix<f64>,
-    CQ: DMatrix<f64>,
+    CQ: DMatrix<Complex<f64>>,
     QtB: DMatrix<f64>,
-    D: DMatrix<f64>,
+    D: DMatrix<Complex<f64>>,
 }
 
 impl FrequencyResponse {
@@ -128,10 +129,10 @@ impl FrequencyResponse {
         let hess = Hessenberg::new(sys.A.clone());
         let (Q, H) = hess.unpack();
         FrequencyResponse {
-            CQ: &sys.C * &Q,
+            CQ: (&sys.C * &Q).map(|v| Complex::new(v, 0.0)),
             QtB: Q.transpose() * &sys.B,
             H,
-            D: sys.D.clone(),
+            D: sys.D.map(|v| Complex::new(v, 0.0)),
         }
     }
 
@@ -181,9 +182,7 @@ impl FrequencyResponse {
                 X[(k, j)] = s / piv;
             }
         }
-        let CQ = self.CQ.map(|v| Complex::new(v, 0.0));
-        let D = self.D.map(|v| Complex::new(v, 0.0));
-        Some(CQ * X + D)
+        Some(&self.CQ * X + &self.D)
     }
 
     /// σ_max(G(jω)) (+∞ if jω is an eigenvalue of A).
@@ -193,7 +192,16 @@ impl FrequencyResponse {
             Some(G) if G.nrows() == 1 || G.ncols() == 1 => {
                 G.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt()
             }
-            Some(G) => G.singular_values().max(),
+            // σ_max² = λ_max of the smaller Gram matrix (Hermitian eigenvalues: about 3×
+            // cheaper than the complex SVD; relative accuracy ~ε of σ_max², enough here)
+            Some(G) => {
+                let gram = if G.nrows() <= G.ncols() {
+                    &G * G.adjoint()
+                } else {
+                    G.adjoint() * &G
+                };
+                gram.symmetric_eigenvalues().max().max(0.0).sqrt()
+            }
         }
     }
 }
@@ -529,7 +537,23 @@ mod tests {
             let X = M.lu().solve(&Bc).unwrap();
             let G = C.map(|v| Complex::new(v, 0.0)) * X + D.map(|v| Complex::new(v, 0.0));
             let Gh = fr.eval(w).unwrap();
-            assert!((G - Gh).map(|z| z.norm()).max() < 1e-12);
+            assert!((&G - Gh).map(|z| z.norm()).max() < 1e-12);
+            // σ_max through the Gram matrix against the SVD
+            let sv = G.singular_values().max();
+            assert!((fr.sigma_max(w) - sv).abs() < 1e-12 * sv, "ω = {w}");
+        }
+        // a tall 3×2 and a wide 2×3 response take the other Gram matrix
+        for (b, c) in [
+            (B.clone(), DMatrix::identity(3, 3)),
+            (DMatrix::identity(3, 3), C.clone()),
+        ] {
+            let d = DMatrix::zeros(c.nrows(), b.ncols());
+            let g = StateSpace::new(A.clone(), b.clone(), c.clone(), d).unwrap();
+            let fr = FrequencyResponse::new(&g);
+            for w in [0.0, 0.9, 40.0] {
+                let sv = fr.eval(w).unwrap().singular_values().max();
+                assert!((fr.sigma_max(w) - sv).abs() < 1e-12 * sv, "ω = {w}");
+            }
         }
         let HinfNorm::Stable(v) = hinf_norm(&g, &HinfOptions::default()).unwrap() else {
             panic!()

@@ -210,7 +210,13 @@ pub(super) fn design(ctx: &mut Ctx<'_>) -> Result<Design, DesignError> {
                 // The book's γ_s1 at ε_s; if that is infeasible in our reading, the ε with
                 // the smallest γ_s1 on a log grid, at (1 + slack)·γ*.
                 let mut best: Option<(f64, f64)> = None;
-                for e in [nl.eps_s, 0.01, 0.1, 1.0, 10.0, 100.0] {
+                let mut grid = vec![nl.eps_s];
+                grid.extend(
+                    [0.01, 0.1, 1.0, 10.0, 100.0]
+                        .iter()
+                        .filter(|&&e| e != nl.eps_s),
+                );
+                for e in grid {
                     let o = nonlinear::separated_observer(
                         &aug,
                         &Gg,
@@ -220,7 +226,11 @@ pub(super) fn design(ctx: &mut Ctx<'_>) -> Result<Design, DesignError> {
                         opts.margin(),
                     )
                     .map_err(ctx.model(step))?;
+                    let label = format!("{step}, min γ at ε = {e}");
+                    ctx.export(&label, &o.problem);
+                    // an infeasible ε is a search outcome, not an error (not recorded)
                     if let Ok(sol) = o.problem.solve(&ctx.settings) {
+                        ctx.record(&label, &o.problem, &sol);
                         let g = sol.scalar(o.gamma).map_err(ctx.model(step))?;
                         if best.is_none_or(|(bg, _)| g < bg) {
                             best = Some((g, e));
