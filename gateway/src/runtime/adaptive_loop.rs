@@ -409,12 +409,7 @@ impl AdaptiveFtcLoop {
         dt_s: f64,
     ) -> Result<Self, GainsError> {
         gains.check_plant(dm, spec)?;
-        if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(GainsError::Parse {
-                path: "dt_s".into(),
-                message: format!("the loop period must be positive, got {dt_s}"),
-            });
-        }
+        super::check_period(dt_s)?;
         let (n, m, p, nf, nd) = (dm.n(), dm.m(), dm.p(), dm.q(), dm.l());
         let nz = g.N.0.len();
         let nfb = g.Gf.0.len();
@@ -509,16 +504,7 @@ impl AdaptiveFtcLoop {
                 Kd: Flat::from_rows(Kd, "adaptive.controller.Kd", m, nd)?,
             },
         };
-        let mut signal_names: Vec<String> = dm
-            .state_map
-            .iter()
-            .map(|&i| format!("estimate:x:{}", spec.states[i].name))
-            .collect();
-        signal_names.extend(
-            dm.fault_names
-                .iter()
-                .map(|f| format!("estimate:fault:{}", super::ftc_loop::fault_column(spec, f))),
-        );
+        let mut signal_names = super::estimate_names(dm, spec, &dm.fault_names);
         signal_names.extend(
             spec.disturbances
                 .iter()
@@ -529,13 +515,7 @@ impl AdaptiveFtcLoop {
         if let Law::Backstepping { law, .. } = &law {
             signal_names.extend((1..=law.r).map(|i| format!("controller_gain_{i}")));
         }
-        let lim = |f: fn(&plants::spec::SignalSpec) -> Option<f64>, inf: f64| -> Vec<f64> {
-            dm.input_map
-                .iter()
-                .zip(&dm.input_offset)
-                .map(|(&i, o)| f(&spec.inputs[i]).unwrap_or(inf) - o)
-                .collect()
-        };
+        let (u_lo, u_hi) = super::design_input_bounds(dm, spec);
         Ok(AdaptiveFtcLoop {
             name: gains.provenance.strategy.clone(),
             HUy: Flat::from_rows(&Rows::from_matrix(&(&H * &Uy)), "H·U_y", nz, p)?,
@@ -557,8 +537,8 @@ impl AdaptiveFtcLoop {
             input_map: dm.input_map.clone(),
             input_offset: dm.input_offset.clone(),
             limits: super::InputLimits::new(spec),
-            u_lo: lim(|s| s.min, f64::NEG_INFINITY),
-            u_hi: lim(|s| s.max, f64::INFINITY),
+            u_lo,
+            u_hi,
             dt_s,
             z: vec![0.0; nz],
             rho: 0.0,

@@ -73,18 +73,12 @@ impl AugmentLoop {
         spec: &PlantSpec,
         dt_s: f64,
     ) -> Result<Self, GainsError> {
-        gains.check_plant(dm, spec)?;
+        let super::ObserverMatrices {
+            N: M, G, L, H, Ng, ..
+        } = super::ObserverMatrices::read(gains, dm, spec)?;
         let o = &gains.observer;
         let nz = o.N.0.len();
         let (n, m, p, q) = (dm.n(), dm.m(), dm.p(), dm.q());
-        let M = o.N.to_matrix("observer.N", nz, nz)?;
-        let G = o.G.to_matrix("observer.G", nz, m)?;
-        let L = o.L.to_matrix("observer.L", nz, p)?;
-        let H = o.H.to_matrix("observer.H", nz, p)?;
-        let Ng = match &o.Ng {
-            Some(r) => Some(r.to_matrix("observer.Ng", nz, nz)?),
-            None => None,
-        };
         let Kf = gains.controller.Kf.to_matrix("controller.Kf", m, q)?;
         if o.state_rows.len() != n || o.state_rows.iter().chain(&o.fault_rows).any(|&r| r >= nz) {
             return Err(GainsError::Shape {
@@ -116,18 +110,12 @@ impl AugmentLoop {
         } else {
             None
         };
-        let mut signal_names: Vec<String> = dm
-            .state_map
-            .iter()
-            .map(|&i| format!("estimate:x:{}", spec.states[i].name))
-            .collect();
-        if !o.fault_rows.is_empty() {
-            signal_names.extend(
-                dm.fault_names
-                    .iter()
-                    .map(|f| format!("estimate:fault:{}", super::ftc_loop::fault_column(spec, f))),
-            );
-        }
+        let faults = if o.fault_rows.is_empty() {
+            &[][..]
+        } else {
+            &dm.fault_names[..]
+        };
+        let signal_names = super::estimate_names(dm, spec, faults);
         let z0 = DVector::zeros(nz);
         Ok(AugmentLoop {
             linear,

@@ -99,14 +99,11 @@ impl FtcLoop {
         spec: &PlantSpec,
         dt_s: f64,
     ) -> Result<FtcLoop, GainsError> {
-        gains.check_plant(dm, spec)?;
+        let super::ObserverMatrices { N, G, L, H, .. } =
+            super::ObserverMatrices::read(gains, dm, spec)?;
         let o = &gains.observer;
         let nz = o.N.0.len();
         let (n, m, p, q) = (dm.n(), dm.m(), dm.p(), dm.q());
-        let N = o.N.to_matrix("observer.N", nz, nz)?;
-        let G = o.G.to_matrix("observer.G", nz, m)?;
-        let L = o.L.to_matrix("observer.L", nz, p)?;
-        let H = o.H.to_matrix("observer.H", nz, p)?;
         let K = gains.controller.K.to_matrix("controller.K", m, n)?;
         let Kf = gains.controller.Kf.to_matrix("controller.Kf", m, q)?;
         if o.state_rows.len() != n {
@@ -179,18 +176,12 @@ impl FtcLoop {
                 });
             }
         }
-        let mut signal_names: Vec<String> = dm
-            .state_map
-            .iter()
-            .map(|&i| format!("estimate:x:{}", spec.states[i].name))
-            .collect();
-        if !o.fault_rows.is_empty() {
-            signal_names.extend(
-                dm.fault_names
-                    .iter()
-                    .map(|f| format!("estimate:fault:{}", fault_column(spec, f))),
-            );
-        }
+        let faults = if o.fault_rows.is_empty() {
+            &[][..]
+        } else {
+            &dm.fault_names[..]
+        };
+        let signal_names = super::estimate_names(dm, spec, faults);
         Ok(FtcLoop {
             name: gains.provenance.strategy.clone(),
             observer,

@@ -16,6 +16,9 @@ pub mod smc_loop;
 pub use augment::AugmentLoop;
 pub use ftc_loop::FtcLoop;
 
+use nalgebra::DMatrix;
+use plants::design::DesignModel;
+
 /// A row-major dense matrix with a fused y += A x.
 #[derive(Clone, Debug)]
 pub(crate) struct Flat {
@@ -134,6 +137,94 @@ impl InputLimits {
         }
     }
 }
+/// The plant's input limits in design coordinates (u = u_plant − offset, design input
+/// order): `(u_lo, u_hi)`, ±∞ where the spec has no limit. The sliding-mode and adaptive
+/// laws need them to model the saturation inside the law.
+pub fn design_input_bounds(
+    dm: &DesignModel,
+    spec: &plants::spec::PlantSpec,
+) -> (Vec<f64>, Vec<f64>) {
+    let bound = |f: fn(&plants::spec::SignalSpec) -> Option<f64>, inf: f64| -> Vec<f64> {
+        dm.input_map
+            .iter()
+            .zip(&dm.input_offset)
+            .map(|(&i, o)| f(&spec.inputs[i]).unwrap_or(inf) - o)
+            .collect()
+    };
+    (
+        bound(|s| s.min, f64::NEG_INFINITY),
+        bound(|s| s.max, f64::INFINITY),
+    )
+}
+
+/// A loop period must be a positive number of seconds.
+pub(crate) fn check_period(dt_s: f64) -> Result<(), crate::gains::GainsError> {
+    if dt_s.is_finite() && dt_s > 0.0 {
+        Ok(())
+    } else {
+        Err(crate::gains::GainsError::Parse {
+            path: "dt_s".into(),
+            message: format!("the loop period must be positive, got {dt_s}"),
+        })
+    }
+}
+
+/// The names every loop gives its estimates: `estimate:x:<state>` for the design states,
+/// then `estimate:fault:<input:name | channel:name>` for `faults` (the suffix matches the
+/// truth column of a simulated run).
+pub fn estimate_names<'a>(
+    dm: &DesignModel,
+    spec: &plants::spec::PlantSpec,
+    faults: impl IntoIterator<Item = &'a String>,
+) -> Vec<String> {
+    let mut names: Vec<String> = dm
+        .state_map
+        .iter()
+        .map(|&i| format!("estimate:x:{}", spec.states[i].name))
+        .collect();
+    names.extend(
+        faults
+            .into_iter()
+            .map(|f| format!("estimate:fault:{}", ftc_loop::fault_column(spec, f))),
+    );
+    names
+}
+
+/// The ASUIO matrices of a gains artifact (z⁺ = N z + G u + L y, x̄̂ = z + H y; `Ng`: the
+/// Lipschitz term's gain), shape-checked against the observer order `nz` and the design
+/// model's m and p.
+#[allow(non_snake_case)]
+pub(crate) struct ObserverMatrices {
+    pub N: DMatrix<f64>,
+    pub G: DMatrix<f64>,
+    pub L: DMatrix<f64>,
+    pub H: DMatrix<f64>,
+    pub Ng: Option<DMatrix<f64>>,
+}
+
+impl ObserverMatrices {
+    /// Check the gains belong to this plant and read the observer matrices.
+    pub(crate) fn read(
+        gains: &crate::gains::Gains,
+        dm: &DesignModel,
+        spec: &plants::spec::PlantSpec,
+    ) -> Result<Self, crate::gains::GainsError> {
+        gains.check_plant(dm, spec)?;
+        let o = &gains.observer;
+        let (nz, m, p) = (o.N.0.len(), dm.m(), dm.p());
+        Ok(ObserverMatrices {
+            N: o.N.to_matrix("observer.N", nz, nz)?,
+            G: o.G.to_matrix("observer.G", nz, m)?,
+            L: o.L.to_matrix("observer.L", nz, p)?,
+            H: o.H.to_matrix("observer.H", nz, p)?,
+            Ng: match &o.Ng {
+                Some(r) => Some(r.to_matrix("observer.Ng", nz, nz)?),
+                None => None,
+            },
+        })
+    }
+}
+
 pub use nonlinear_loop::NonlinearFtcLoop;
 pub use observer::LinearObserver;
 

@@ -109,18 +109,13 @@ impl NonlinearFtcLoop {
         spec: &PlantSpec,
         dt_s: f64,
     ) -> Result<Self, GainsError> {
-        gains.check_plant(dm, spec)?;
+        let super::ObserverMatrices {
+            N: M, G, L, H, Ng, ..
+        } = super::ObserverMatrices::read(gains, dm, spec)?;
         let o = &gains.observer;
         let nz = o.N.0.len();
         let (n, m, p, q) = (dm.n(), dm.m(), dm.p(), dm.q());
-        let M = o.N.to_matrix("observer.N", nz, nz)?;
-        let G = o.G.to_matrix("observer.G", nz, m)?;
-        let L = o.L.to_matrix("observer.L", nz, p)?;
-        let H = o.H.to_matrix("observer.H", nz, p)?;
-        let Ng = match &o.Ng {
-            Some(r) => Some(r.to_matrix("observer.Ng", nz, nz)?),
-            None => None,
-        };
+        let (u_lo, u_hi) = super::design_input_bounds(dm, spec);
         let K = gains.controller.K.to_matrix("controller.K", m, n)?;
         let Kf = gains.controller.Kf.to_matrix("controller.Kf", m, q)?;
         let (N1, epsilon, sigma, theta0) = match &gains.controller.sliding {
@@ -155,18 +150,12 @@ impl NonlinearFtcLoop {
         } else {
             None
         };
-        let mut signal_names: Vec<String> = dm
-            .state_map
-            .iter()
-            .map(|&i| format!("estimate:x:{}", spec.states[i].name))
-            .collect();
-        if !o.fault_rows.is_empty() {
-            signal_names.extend(
-                dm.fault_names
-                    .iter()
-                    .map(|f| format!("estimate:fault:{}", super::ftc_loop::fault_column(spec, f))),
-            );
-        }
+        let faults = if o.fault_rows.is_empty() {
+            &[][..]
+        } else {
+            &dm.fault_names[..]
+        };
+        let mut signal_names = super::estimate_names(dm, spec, faults);
         signal_names.extend(["switching_gain".to_string(), "sliding_norm".to_string()]);
         let substeps = ls.substeps.unwrap_or(1).max(1);
         let mut kt = DMatrix::zeros(m, nz);
@@ -219,18 +208,8 @@ impl NonlinearFtcLoop {
             input_map: dm.input_map.clone(),
             input_offset: dm.input_offset.clone(),
             limits: super::InputLimits::new(spec),
-            u_lo: dm
-                .input_map
-                .iter()
-                .zip(&dm.input_offset)
-                .map(|(&i, o)| spec.inputs[i].min.unwrap_or(f64::NEG_INFINITY) - o)
-                .collect(),
-            u_hi: dm
-                .input_map
-                .iter()
-                .zip(&dm.input_offset)
-                .map(|(&i, o)| spec.inputs[i].max.unwrap_or(f64::INFINITY) - o)
-                .collect(),
+            u_lo,
+            u_hi,
             dt_s,
             substeps,
             filter_a,

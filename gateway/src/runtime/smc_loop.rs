@@ -128,12 +128,7 @@ impl SmcFtcLoop {
         dt_s: f64,
     ) -> Result<Self, GainsError> {
         gains.check_plant(dm, spec)?;
-        if !(dt_s.is_finite() && dt_s > 0.0) {
-            return Err(GainsError::Parse {
-                path: "dt_s".into(),
-                message: format!("the loop period must be positive, got {dt_s}"),
-            });
-        }
+        super::check_period(dt_s)?;
         let nz = smc.M.0.len();
         let (n, m, p, q) = (dm.n(), dm.m(), dm.p(), dm.q());
         let q1 = smc.sensor_fault_rows.len();
@@ -196,16 +191,8 @@ impl SmcFtcLoop {
         let Phi = Rows::from_matrix(&e.view((0, 0), (nz, nz)).into_owned());
         let Gam_y = Rows::from_matrix(&e.view((0, nz), (nz, p)).into_owned());
         let Gam_n = Rows::from_matrix(&e.view((0, nz + p), (nz, m)).into_owned());
-        let mut signal_names: Vec<String> = dm
-            .state_map
-            .iter()
-            .map(|&i| format!("estimate:x:{}", spec.states[i].name))
-            .collect();
-        signal_names.extend(
-            dm.fault_names
-                .iter()
-                .map(|f| format!("estimate:fault:{}", super::ftc_loop::fault_column(spec, f))),
-        );
+        let mut signal_names = super::estimate_names(dm, spec, &dm.fault_names);
+        let (u_lo, u_hi) = super::design_input_bounds(dm, spec);
         if q1 != dm.sensor_fault_names.len() {
             return Err(GainsError::Shape {
                 key: "smc.sensor_fault_rows".into(),
@@ -217,9 +204,9 @@ impl SmcFtcLoop {
             });
         }
         signal_names.extend(
-            dm.sensor_fault_names
-                .iter()
-                .map(|f| format!("estimate:fault:{}", super::ftc_loop::fault_column(spec, f))),
+            super::estimate_names(dm, spec, &dm.sensor_fault_names)
+                .into_iter()
+                .skip(dm.state_map.len()),
         );
         signal_names.extend(["switching_gain".to_string(), "sliding_norm".to_string()]);
         let z = vec![0.0; nz];
@@ -244,18 +231,8 @@ impl SmcFtcLoop {
             input_map: dm.input_map.clone(),
             input_offset: dm.input_offset.clone(),
             limits: super::InputLimits::new(spec),
-            u_lo: dm
-                .input_map
-                .iter()
-                .zip(&dm.input_offset)
-                .map(|(&i, o)| spec.inputs[i].min.unwrap_or(f64::NEG_INFINITY) - o)
-                .collect(),
-            u_hi: dm
-                .input_map
-                .iter()
-                .zip(&dm.input_offset)
-                .map(|(&i, o)| spec.inputs[i].max.unwrap_or(f64::INFINITY) - o)
-                .collect(),
+            u_lo,
+            u_hi,
             dt_s,
             xi: z.clone(),
             eta: 0.0,
