@@ -6,7 +6,11 @@
 //! (assembly + Clarabel), and cvxpy + Clarabel's `prob.solve` time on the same problems
 //! exported to the neutral JSON form (scripts/peers/solve_lmi.py), with the ratio. Random
 //! plants have 4, 8, 16 and 24 states; the iterative strategy is capped at 3 iterations on
-//! them (a full run is hundreds of solves). Results: docs/benchmarks.md.
+//! them (a full run is hundreds of solves). A solve cvxpy fails on (status other than
+//! optimal / optimal_inaccurate, e.g. Clarabel's InsufficientProgress raised as SolverError)
+//! still counts with the time of its failed attempt, and the row says how many failed.
+//! `FTC_BENCH_ONLY=<strategy>` (as in strategies_ch57), `<plant>` or `<plant>/<strategy>`
+//! keeps only the matching rows. Results: docs/benchmarks.md.
 
 use ftc_gateway::design::{design, Design, DesignOptions, Strategy};
 use ftc_gateway::lmi::testbed::SeededRng;
@@ -59,6 +63,7 @@ fn main() {
     for n in [4, 8, 16, 24] {
         plants.push((format!("random-{n}"), random_plant(n, 100 + n as u64)));
     }
+    let only = std::env::var("FTC_BENCH_ONLY").ok();
     for (name, dm) in &plants {
         for s in [
             Strategy::Nominal,
@@ -66,6 +71,17 @@ fn main() {
             Strategy::Sequential,
             Strategy::Iterative,
         ] {
+            if let Some(o) = &only {
+                if ![
+                    s.name().to_string(),
+                    name.clone(),
+                    format!("{name}/{}", s.name()),
+                ]
+                .contains(o)
+                {
+                    continue;
+                }
+            }
             let mut opts = DesignOptions::default();
             if name.starts_with("random") {
                 opts.iterative.max_iterations = 3;
@@ -119,20 +135,49 @@ fn main() {
                 .args(&files)
                 .env("OPENBLAS_NUM_THREADS", "1")
                 .output();
-            let cvx: f64 = match status {
+            // (sum of cvxpy solve times, failed solves); NaN if the script failed or a time
+            // is missing.
+            let (cvx, cvx_failed): (f64, usize) = match status {
                 Ok(o) if o.status.success() => {
                     let v: serde_json::Value =
                         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-                    v.as_object()
+                    let r: Vec<&serde_json::Value> = v
+                        .as_object()
                         .unwrap()
                         .values()
-                        .map(|r| r["CLARABEL"]["solve_time_s"].as_f64().unwrap_or(f64::NAN))
-                        .sum()
+                        .map(|r| &r["CLARABEL"])
+                        .collect();
+                    let failed = r
+                        .iter()
+                        .filter(|c| {
+                            !matches!(c["status"].as_str(), Some("optimal" | "optimal_inaccurate"))
+                        })
+                        .count();
+                    let t = r
+                        .iter()
+                        .map(|c| c["solve_time_s"].as_f64().unwrap_or(f64::NAN))
+                        .sum();
+                    (t, failed)
                 }
-                _ => f64::NAN,
+                Ok(o) => {
+                    eprintln!(
+                        "{name} {s}: solve_lmi.py failed: {}",
+                        String::from_utf8_lossy(&o.stderr)
+                    );
+                    (f64::NAN, 0)
+                }
+                Err(e) => {
+                    eprintln!("{name} {s}: cannot run {}: {e}", python.display());
+                    (f64::NAN, 0)
+                }
+            };
+            let failed = if cvx_failed > 0 {
+                format!(" ({cvx_failed} failed)")
+            } else {
+                String::new()
             };
             let row = format!(
-                "| {name} | {s} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1}× |",
+                "| {name} | {s} | {} | {} | {:.1} | {:.1} | {:.1}{failed} | {:.1}× |",
                 dm.n(),
                 d.problems.len(),
                 1e3 * median(times),

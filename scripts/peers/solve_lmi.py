@@ -13,6 +13,8 @@ Usage:
 RESULT.json maps each input's file stem to
     {"name": ..., "n": ..., "CLARABEL": {"status", "objective", "x", "solve_time_s",
      "min_slack"}, "SCS": {...}}
+(status "solver_error" with a "message" when cvxpy raised SolverError; solve_time_s is then
+the time of the failed attempt)
 where objective = c.x + constant at the returned x (null if the solve failed), and
 min_slack is the smallest constraint slack at x (lambda_min(-F) - margin for "negative"
 LMIs, lambda_min(F) - margin for "positive" ones, -|Ax - b|_inf for equalities).
@@ -125,7 +127,15 @@ def solve_one(problem, solver):
         prob.solve(solver=solver, verbose=False, **SOLVER_OPTIONS.get(solver, {}))
         status = prob.status
     except cp.error.SolverError as e:
-        return {"status": "solver_error", "message": str(e), "objective": None, "x": None}
+        # The failed attempt took time too (e.g. Clarabel's InsufficientProgress, which cvxpy
+        # raises as SolverError): report it, so a timing sum counts it.
+        return {
+            "status": "solver_error",
+            "message": str(e),
+            "objective": None,
+            "x": None,
+            "solve_time_s": time.perf_counter() - t0,
+        }
     elapsed = time.perf_counter() - t0
     if x.value is None:
         return {"status": status, "objective": None, "x": None, "solve_time_s": elapsed}
