@@ -44,9 +44,6 @@ fn every_strategy_is_certified_on_the_book_plants() {
             Strategy::Sequential,
             Strategy::Iterative,
         ] {
-            if plant == "motivating" && s == Strategy::Iterative {
-                continue; // see iterative_reports_infeasibility_on_the_motivating_example
-            }
             let d = designed(plant, s);
             let c = &d.report.certificate;
             assert!(c.hurwitz && c.max_real_eigenvalue < 0.0, "{plant} {s}");
@@ -123,19 +120,57 @@ fn iterative_gamma_never_increases_and_improves_on_sequential() {
 }
 
 #[test]
-fn iterative_reports_infeasibility_on_the_motivating_example() {
-    // P1 of (4.31) with the corrected identity placement has no solution for the
-    // motivating example at any tried γ₀: the design must fail with a clear reason,
-    // never return gains.
+fn iterative_designs_the_motivating_example_above_its_p1_threshold() {
+    // P1 (4.31) at j = 1 (P₀, γ₀ fixed) is feasible iff its observer sub-block
+    // {e, M̄, C_e, P_b} is: the other rows need only He((A + BK₀)P₀) ≺ 0 once β₁, β₂ and
+    // β₃…₅/β₁ are large. That block says some ASUIO has
+    // ‖[γ₀^(-1/2) C_e; P₀^(-1/2) [I 0]] (sI − N_o)⁻¹ΘM̄‖∞ < 1. For (2.22) a constant w
+    // has an equilibrium with x₁ = y = 0, so every ASUIO has the same DC gain T(0) (unit
+    // test in lmis.rs); with x₂ = −w₂/a₂₂ the P₀ part needs (P₀⁻¹)₂₂ < a₂₂², which the
+    // regularised baseline of (4.20) misses at every γ₀ (≈ 7.2 against 4.92), and the C_e
+    // part needs γ₀ > λ_max(T(0)ᵀT(0)). The design then imposes the sub-block on P₀ in
+    // (4.20) (Remark 4.3: any robustly stabilising K₀) and starts above that problem's
+    // min γ₀.
+    let d = designed("motivating", Strategy::Iterative);
+    let r = &d.report;
+    let thr = r.gamma_optimal["baseline_p1_threshold"];
+    assert!(
+        r.gamma["baseline"] >= thr,
+        "γ₀ {} < {thr}",
+        r.gamma["baseline"]
+    );
+    let note = r
+        .notes
+        .iter()
+        .find(|n| n.contains("observer sub-block level μ = "))
+        .unwrap_or_else(|| panic!("{:?}", r.notes));
+    let mu: f64 = note
+        .split("μ = ")
+        .nth(1)
+        .and_then(|t| t.split(',').next())
+        .and_then(|t| t.trim().parse().ok())
+        .unwrap_or_else(|| panic!("{note}"));
+    assert!(mu > 1.0, "{note}");
+    // C_e part of the bound: T(0) from [Ā; C̄] T = [−M̄; 0], C_e = I.
     let dm = builtin("motivating").unwrap().design_model();
-    let e = design(
-        &dm,
-        "motivating",
-        Strategy::Iterative,
-        &DesignOptions::default(),
-    )
-    .unwrap_err();
-    assert!(e.to_string().contains("P1 (4.31) stayed infeasible"), "{e}");
+    let aug = ftc_gateway::design::augment::Augmented::new(&dm, 2);
+    let (ne, p) = (aug.ne(), aug.Cbar.nrows());
+    let mbar = aug.Mbar.clone().unwrap();
+    let mut s = nalgebra::DMatrix::zeros(ne + p, ne);
+    s.view_mut((0, 0), (ne, ne)).copy_from(&aug.Abar);
+    s.view_mut((ne, 0), (p, ne)).copy_from(&aug.Cbar);
+    let mut rhs = nalgebra::DMatrix::zeros(ne + p, mbar.ncols());
+    rhs.view_mut((0, 0), (ne, mbar.ncols()))
+        .copy_from(&(-&mbar));
+    let t0 = ftc_gateway::design::augment::pinv(&s) * rhs;
+    let ce_part = (t0.transpose() * &t0).symmetric_eigenvalues().max();
+    assert!(thr > ce_part, "threshold {thr} ≤ {ce_part}");
+    // Prop. 2 from the new baseline.
+    let mut prev = r.gamma["baseline"];
+    for it in &r.iterations {
+        assert!(it.gamma <= prev * (1.0 + 1e-6), "γ rose at j = {}", it.j);
+        prev = it.gamma;
+    }
 }
 
 #[test]

@@ -552,6 +552,156 @@ fn iterative_matrix(
     Ok(bm)
 }
 
+/// The rows and columns {e, M̄, C_e, P_b} of (4.31) (P_b only with the corrected identity
+/// placement): the principal sub-block of P1 that no β scales and that holds no x-row
+/// variable,
+///
+/// ```text
+/// [He(QΘĀ − YC̄), QΘM̄, C_eᵀ, [I; 0]; *, −μI, 0, 0; *, *, −μγI, 0; *, *, *, −μP] ≺ 0.
+/// ```
+///
+/// With μ = 1 it is the sub-block itself, so it is necessary for P1; with β₁, β₂ and
+/// β₃…₅/β₁ large the other rows of P1 only need He((A + BK)P) ≺ 0, which the baseline
+/// gives, so it is also sufficient (P1 is feasible iff this block is). By the bounded real
+/// lemma its smallest μ over (Q, X, Y) is the smallest weighted H∞ norm
+/// min ‖[γ^{-1/2} C_e; P^{-1/2}[I 0]](sI − N_o)⁻¹ΘM̄‖∞ over the ASUIOs.
+#[allow(clippy::too_many_arguments)]
+fn observer_subblock(
+    d: &IterationData<'_>,
+    P: MatOrVar<'_>,
+    mu: ScalarOr,
+    gamma: ScalarOr,
+    Q: MatVar,
+    X: MatVar,
+    Y: MatVar,
+) -> Result<BlockMatrix, LmiError> {
+    let (n, aug) = (d.A.nrows(), d.aug);
+    let ne = aug.ne();
+    let rm = d.unc.map(|u| u.M.ncols()).unwrap_or(0);
+    let mut sizes = vec![ne];
+    let imb = if d.unc.is_some() {
+        sizes.push(rm);
+        sizes.len() - 1
+    } else {
+        0
+    };
+    let ice = sizes.len();
+    sizes.push(d.Ce.nrows());
+    let corrected = d.placement == IdentityPlacement::Corrected;
+    let ipb = sizes.len();
+    if corrected {
+        sizes.push(n);
+    }
+    let QmXC = Q.expr() - X.expr().right_mul(&aug.Cbar);
+    let mut bm = BlockMatrix::with_sizes(&sizes)
+        .block(
+            0,
+            0,
+            he(QmXC.clone().right_mul(&aug.Abar) - Y.expr().right_mul(&aug.Cbar)),
+        )
+        .block(0, ice, d.Ce.transpose())
+        .block(ice, ice, {
+            let k = d.Ce.nrows();
+            match (mu, gamma) {
+                (mu, ScalarOr::Fixed(g)) => mu.times(&(-DMatrix::identity(k, k) * g)),
+                (ScalarOr::Fixed(m), ScalarOr::Var(g)) => -g.times_identity(k) * m,
+                (ScalarOr::Var(_), ScalarOr::Var(_)) => {
+                    return Err(LmiError::Invalid("μ and γ cannot both be variables".into()))
+                }
+            }
+        });
+    if let Some(Mbar) = d.unc.and(aug.Mbar.as_ref()) {
+        bm = bm.block(0, imb, QmXC.right_mul(Mbar)).block(
+            imb,
+            imb,
+            mu.times(&(-DMatrix::identity(rm, rm))),
+        );
+    }
+    if corrected {
+        let mut id = DMatrix::zeros(ne, n);
+        id.view_mut((0, 0), (n, n)).fill_with_identity();
+        let pb = match (P, mu) {
+            (MatOrVar::Fixed(P), mu) => mu.times(&(-P)),
+            (MatOrVar::Var(P), ScalarOr::Fixed(v)) => -P.expr() * v,
+            (MatOrVar::Var(_), ScalarOr::Var(_)) => {
+                return Err(LmiError::Invalid("μ and P cannot both be variables".into()))
+            }
+        };
+        bm = bm.block(0, ipb, id).block(ipb, ipb, pb);
+    }
+    Ok(bm)
+}
+
+/// The smallest level μ of the observer sub-block of P1 ([`observer_subblock`]) at fixed P
+/// and γ; P1 is feasible iff μ < 1.
+#[derive(Clone, Debug)]
+pub struct IterativeObserverLevel {
+    /// The problem (min μ).
+    pub problem: Problem,
+    /// μ.
+    pub mu: ScalarVar,
+}
+
+/// Builds [`IterativeObserverLevel`] for the P and γ of P1.
+pub fn iterative_observer_level(
+    d: &IterationData<'_>,
+    P: &DMatrix<f64>,
+    gamma: f64,
+) -> Result<IterativeObserverLevel, LmiError> {
+    let (ne, p) = (d.aug.ne(), d.aug.Cbar.nrows());
+    let mut problem = Problem::new("iterative P1 observer sub-block level (4.31)");
+    let Q = problem.symmetric("Q", ne)?;
+    let X = problem.full("X", ne, p)?;
+    let Y = problem.full("Y", ne, p)?;
+    let mu = problem.scalar("mu")?;
+    problem.add_positive_definite("Q ≻ 0", family::POSITIVITY, Q, d.margin)?;
+    let bm = observer_subblock(
+        d,
+        MatOrVar::Fixed(P),
+        ScalarOr::Var(mu),
+        ScalarOr::Fixed(gamma),
+        Q,
+        X,
+        Y,
+    )?;
+    problem.add_negative_definite("observer sub-block", family::ITERATIVE, bm, d.margin)?;
+    problem.minimize(mu)?;
+    Ok(IterativeObserverLevel { problem, mu })
+}
+
+/// Lemma 4.2 (4.20) with the observer sub-block of P1 ([`observer_subblock`]) imposed on
+/// its P₀: min γ₀ over (P₀, M₀, γ₀) and the observer variables. Its optimum is the smallest
+/// γ₀ at which some robustly stabilising baseline (Remark 4.3) leaves P1 of the first
+/// iteration feasible; infeasible means no baseline of (4.20) does at any γ₀. The
+/// variables P, X (= M₀) and γ are those of `rsf`, so [`RobustStateFeedback::gain`] and the
+/// regularisation of (4.20) apply to it unchanged.
+pub fn iterative_joint_baseline(
+    d: &IterationData<'_>,
+    rsf: &RobustStateFeedback,
+) -> Result<Problem, LmiError> {
+    let (ne, p) = (d.aug.ne(), d.aug.Cbar.nrows());
+    let mut problem = rsf.problem.clone();
+    problem.set_name(&format!(
+        "{} with the P1 observer sub-block",
+        rsf.problem.name()
+    ));
+    let Q = problem.symmetric("Q", ne)?;
+    let X = problem.full("Xo", ne, p)?;
+    let Y = problem.full("Yo", ne, p)?;
+    problem.add_positive_definite("Q ≻ 0", family::POSITIVITY, Q, d.margin)?;
+    let bm = observer_subblock(
+        d,
+        MatOrVar::Var(rsf.P),
+        ScalarOr::Fixed(1.0),
+        ScalarOr::Var(rsf.gamma),
+        Q,
+        X,
+        Y,
+    )?;
+    problem.add_negative_definite("P1 observer sub-block", family::ITERATIVE, bm, d.margin)?;
+    Ok(problem)
+}
+
 /// P1 of Algorithm 4.1 (observer step).
 #[derive(Clone, Debug)]
 pub struct IterativeObserverStep {
@@ -686,6 +836,125 @@ mod tests {
             &[-0.1164, -0.0159, 0.0262, -0.5772, 3.1034],
         ]);
         (K, P)
+    }
+
+    /// The DC gain T(0) = −N_o⁻¹ΘM̄ shared by every ASUIO when a constant w has an
+    /// equilibrium x̄ of the augmented system with C̄x̄ = 0 (then y = u = 0, the observer's
+    /// state settles at 0 and e(∞) = x̄): T(0) solves [Ā; C̄] T = [−M̄; 0].
+    fn shared_dc_gain(aug: &Augmented) -> DMatrix<f64> {
+        let (ne, p) = (aug.ne(), aug.Cbar.nrows());
+        let Mbar = aug.Mbar.clone().unwrap();
+        let mut S = DMatrix::zeros(ne + p, ne);
+        S.view_mut((0, 0), (ne, ne)).copy_from(&aug.Abar);
+        S.view_mut((ne, 0), (p, ne)).copy_from(&aug.Cbar);
+        let mut R = DMatrix::zeros(ne + p, Mbar.ncols());
+        R.view_mut((0, 0), (ne, Mbar.ncols())).copy_from(&(-&Mbar));
+        let T = crate::design::augment::pinv(&S) * &R;
+        assert_eq!(
+            crate::design::augment::rank(&S),
+            ne,
+            "[Ā; C̄] must have full column rank"
+        );
+        assert!((&S * &T - &R).norm() < 1e-9, "no equilibrium with C̄x̄ = 0");
+        T
+    }
+
+    #[test]
+    fn motivating_p1_observer_subblock_is_held_by_the_shared_dc_gain() {
+        // P1 of (4.31) is feasible iff its observer sub-block {e, M̄, C_e, P_b} is, whose
+        // smallest level μ is min over the ASUIOs of ‖[γ^(-1/2)C_e; P^(-1/2)[I 0]]
+        // (sI − N_o)⁻¹ΘM̄‖∞. For (2.22) the DC gain T(0) is the same for every ASUIO, so
+        // μ ≥ √λ_max(T(0)ᵀ(C_eᵀC_e/γ + E P⁻¹Eᵀ)T(0)) for any P; the solver finds μ equal to
+        // that bound (the norm peaks at DC). With C_e = I the C_e part alone needs
+        // γ > λ_max(T(0)ᵀT(0)), which bounds the joint (4.20) + sub-block problem below.
+        let dm = builtin("motivating").unwrap().design_model();
+        let aug = Augmented::new(&dm, 2);
+        let unc = Uncertainty {
+            M: dm.M.clone().unwrap(),
+            N: dm.N.clone().unwrap(),
+        };
+        let (n, ne) = (dm.n(), aug.ne());
+        let (Cx, Ce) = (DMatrix::identity(n, n), DMatrix::identity(ne, ne));
+        let rsf = robust_state_feedback("(4.20)", &dm.A, &dm.B, &aug.Dtilde, Some(&unc), &Cx, 1e-9)
+            .unwrap();
+        let settings = SolverSettings::default();
+        // A well-conditioned baseline: γ = 10, max λ_min(P) with P ⪯ 10 I.
+        let g = 10.0;
+        let mut fixed = rsf.problem.clone();
+        fixed
+            .add_equality("γ", "test", rsf.gamma.expr() - Expr::scalar_constant(g))
+            .unwrap();
+        let t = fixed.scalar("t").unwrap();
+        fixed
+            .add_positive_semidefinite("P ⪰ tI", "test", rsf.P.expr() - t.times_identity(n))
+            .unwrap();
+        fixed
+            .add_positive_semidefinite(
+                "P ⪯ 10I",
+                "test",
+                Expr::from(DMatrix::identity(n, n) * 10.0) - rsf.P.expr(),
+            )
+            .unwrap();
+        fixed.maximize(t).unwrap();
+        let sol = fixed.solve(&settings).unwrap();
+        let (P, K) = (sol.matrix(rsf.P).unwrap(), rsf.gain(&sol).unwrap());
+        let T0 = shared_dc_gain(&aug);
+        let mut E: DMatrix<f64> = DMatrix::zeros(ne, n);
+        E.view_mut((0, 0), (n, n)).fill_with_identity();
+        let W: DMatrix<f64> =
+            &Ce.transpose() * &Ce / g + &E * P.clone().try_inverse().unwrap() * E.transpose();
+        let bound = (T0.transpose() * W * &T0)
+            .symmetric_eigenvalues()
+            .max()
+            .sqrt();
+        let d = IterationData {
+            A: &dm.A,
+            B: &dm.B,
+            F: &dm.F,
+            aug: &aug,
+            unc: Some(&unc),
+            K_known: &K,
+            Cx: &Cx,
+            Ce: &Ce,
+            placement: IdentityPlacement::Corrected,
+            margin: 1e-9,
+        };
+        let lv = iterative_observer_level(&d, &P, g).unwrap();
+        let mu = lv.problem.solve(&settings).unwrap().scalar(lv.mu).unwrap();
+        assert!(mu >= bound * (1.0 - 1e-4), "μ = {mu} < DC bound {bound}");
+        assert!(
+            (mu / bound - 1.0).abs() < 1e-2,
+            "μ = {mu}, DC bound {bound}"
+        );
+        assert!(bound > 1.0, "DC bound {bound}");
+        // So P1 has no solution at this baseline.
+        let p1 = iterative_observer_step(&d, &P, g).unwrap();
+        assert!(p1.problem.solve(&settings).is_err());
+        // The joint problem's min γ₀ is above the C_e part of the bound.
+        let jp = iterative_joint_baseline(&d, &rsf).unwrap();
+        let js = jp.solve(&settings).unwrap();
+        let gj = js.scalar(rsf.gamma).unwrap();
+        let ce_part = (T0.transpose() * &Ce.transpose() * &Ce * &T0)
+            .symmetric_eigenvalues()
+            .max();
+        assert!(gj > ce_part, "min γ₀ = {gj} ≤ λ_max(T(0)ᵀT(0)) = {ce_part}");
+        // Above it, the joint baseline leaves P1 feasible (Remark 4.3: any robustly
+        // stabilising K₀ will do).
+        let mut at = jp.clone();
+        at.add_equality(
+            "γ",
+            "test",
+            rsf.gamma.expr() - Expr::scalar_constant(1.3 * gj),
+        )
+        .unwrap();
+        let s2 = at.solve(&settings).unwrap();
+        let (P0, K0) = (s2.matrix(rsf.P).unwrap(), rsf.gain(&s2).unwrap());
+        let d0 = IterationData {
+            K_known: &K0,
+            ..d.clone()
+        };
+        let p1 = iterative_observer_step(&d0, &P0, 1.3 * gj).unwrap();
+        p1.problem.solve(&settings).unwrap();
     }
 
     #[test]

@@ -303,6 +303,49 @@ pub struct Design {
     pub problems: Vec<SolvedProblem>,
 }
 
+/// The smallest level μ of the P1 observer sub-block at this baseline
+/// ([`lmis::iterative_observer_level`]; P1 is feasible iff μ < 1), formatted for notes and
+/// errors.
+fn observer_level(ctx: &mut Ctx<'_>, d: &IterationData<'_>, P0: &DMatrix<f64>, g0: f64) -> String {
+    let step = format!("P1 j=1 observer sub-block level at γ₀ = {g0:.4e}");
+    let Ok(l) = lmis::iterative_observer_level(d, P0, g0) else {
+        return "not computed".into();
+    };
+    ctx.export(&step, &l.problem);
+    match l.problem.solve(&ctx.settings) {
+        Ok(s) => {
+            ctx.record(&step, &l.problem, &s);
+            s.scalar(l.mu)
+                .map_or("not computed".into(), |m| format!("{m:.4}"))
+        }
+        Err(e) => format!("not computed ({e})"),
+    }
+}
+
+/// Whether P1 (4.31) of the first iteration is solvable with this baseline (exported first).
+fn p1_feasible(
+    ctx: &mut Ctx<'_>,
+    d: &IterationData<'_>,
+    P0: &DMatrix<f64>,
+    g0: f64,
+) -> Result<bool, DesignError> {
+    let p1 = lmis::iterative_observer_step(d, P0, g0).map_err(ctx.model("P1 j=1"))?;
+    ctx.export(&format!("P1 j=1 at γ₀ = {g0:.4e}"), &p1.problem);
+    match p1.problem.solve(&ctx.settings) {
+        Ok(_) => Ok(true),
+        Err(
+            SolveError::Infeasible { .. }
+            | SolveError::NumericalInaccuracy { .. }
+            | SolveError::IterationLimit { .. },
+        ) => Ok(false),
+        Err(e) => Err(DesignError::Solve {
+            strategy: ctx.strategy.name().into(),
+            step: "P1 j=1".into(),
+            cause: Box::new(e),
+        }),
+    }
+}
+
 pub(super) struct Ctx<'a> {
     pub(super) notes: Vec<String>,
     pub(super) export_dir: Option<std::path::PathBuf>,
@@ -1218,42 +1261,81 @@ pub fn design_with(
             let g_star = opt.scalar(rsf.gamma).map_err(ctx.model(step0))?;
             let mut g0 = ((1.0 + opts.slack()) * g_star).max(opts.gamma_floor());
             let unc0 = ctx.unc.clone();
+            let no_gain = DMatrix::zeros(dm.m(), n);
+            let base = IterationData {
+                A: &dm.A,
+                B: &dm.B,
+                F: &dm.F,
+                aug: &aug,
+                unc: unc0.as_ref(),
+                K_known: &no_gain,
+                Cx: &Cx,
+                Ce: &Ce,
+                placement: opts.iterative.identity_placement,
+                margin: opts.margin(),
+            };
             let mut baseline = None;
+            // The baseline problem: (4.20) alone, or (4.20) with the P1 observer sub-block
+            // imposed on P₀ once the regularised (4.20) baseline has left P1 infeasible.
+            let mut joint: Option<(Problem, Solution)> = None;
             for _ in 0..24 {
-                let sol =
-                    ctx.regularised_at(step0, &rsf.problem, &opt, rsf.gamma, rsf.P, rsf.X, g0)?;
+                let (bp, bopt) = match &joint {
+                    Some((p, o)) => (p, o),
+                    None => (&rsf.problem, &opt),
+                };
+                let sol = ctx.regularised_at(step0, bp, bopt, rsf.gamma, rsf.P, rsf.X, g0)?;
                 let K0 = rsf.gain(&sol).map_err(ctx.model(step0))?;
                 let P0 = sol.matrix(rsf.P).map_err(ctx.model(step0))?;
-                let d = IterationData {
-                    A: &dm.A,
-                    B: &dm.B,
-                    F: &dm.F,
-                    aug: &aug,
-                    unc: unc0.as_ref(),
-                    K_known: &K0,
-                    Cx: &Cx,
-                    Ce: &Ce,
-                    placement: opts.iterative.identity_placement,
-                    margin: opts.margin(),
-                };
-                let p1 = lmis::iterative_observer_step(&d, &P0, g0).map_err(ctx.model("P1 j=1"))?;
-                match p1.problem.solve(&ctx.settings) {
-                    Ok(_) => {
-                        baseline = Some((K0, P0, g0));
-                        break;
+                if p1_feasible(
+                    &mut ctx,
+                    &IterationData {
+                        K_known: &K0,
+                        ..base.clone()
+                    },
+                    &P0,
+                    g0,
+                )? {
+                    baseline = Some((K0, P0, g0));
+                    break;
+                }
+                if joint.is_some() {
+                    notes.push(format!("P1 of iteration 1 not feasible with the joint baseline at γ₀ = {g0:.6}; doubling γ₀"));
+                    g0 *= 2.0;
+                    continue;
+                }
+                // P1 is feasible iff its observer sub-block {e, M̄, C_e, P_b} is (see
+                // lmis::iterative_observer_level), and that block is linear in P: the
+                // smallest γ₀ at which some baseline of (4.20) (any robustly stabilising K₀
+                // will do, Remark 4.3) keeps P1 feasible is one LMI problem.
+                let level = observer_level(&mut ctx, &base, &P0, g0);
+                let jp = lmis::iterative_joint_baseline(&base, &rsf).map_err(ctx.model(step0))?;
+                let jstep = format!("{step0} + P1 observer sub-block");
+                ctx.export(&jstep, &jp);
+                match jp.solve(&ctx.settings) {
+                    Ok(js) => {
+                        ctx.record(&jstep, &jp, &js);
+                        let gj = js.scalar(rsf.gamma).map_err(ctx.model(&jstep))?;
+                        let f = opts.sequential_gamma_factor();
+                        notes.push(format!(
+                            "P1 of iteration 1 infeasible with the regularised baseline at γ₀ = {g0:.6} (observer sub-block level μ = {level}, needs < 1); (4.20) with the P1 observer sub-block imposed on P₀ has min γ₀ = {gj:.6}; baseline regularised at {f} × that"
+                        ));
+                        gamma_optimal.insert("baseline_p1_threshold".to_string(), gj);
+                        g0 = g0.max(f * gj);
+                        joint = Some((jp, js));
                     }
                     Err(
-                        SolveError::Infeasible { .. }
+                        e @ (SolveError::Infeasible { .. }
                         | SolveError::NumericalInaccuracy { .. }
-                        | SolveError::IterationLimit { .. },
+                        | SolveError::IterationLimit { .. }),
                     ) => {
-                        notes.push(format!("P1 of iteration 1 not feasible with the baseline at γ₀ = {g0:.6}; doubling γ₀"));
-                        g0 *= 2.0;
+                        return Err(ctx.unsupported(format!(
+                            "P1 (4.31) stayed infeasible: P1 is feasible iff its observer sub-block {{e, M̄, C_e, P_b}} is, i.e. iff some ASUIO has ‖[γ₀^(-1/2) C_e; P₀^(-1/2) [I 0]] (sI − N_o)⁻¹ ΘM̄‖∞ < 1; with the regularised baseline at γ₀ = {g0:.4e} the smallest such norm is {level}, and (4.20) with the sub-block imposed on P₀ has no solution at any γ₀ ({e})"
+                        )));
                     }
                     Err(e) => {
                         return Err(DesignError::Solve {
                             strategy: strategy.name().into(),
-                            step: "P1 j=1".into(),
+                            step: jstep,
                             cause: Box::new(e),
                         })
                     }
@@ -1261,7 +1343,7 @@ pub fn design_with(
             }
             let (K0, P0, g0) = baseline.ok_or_else(|| {
                 ctx.unsupported(format!(
-                    "P1 (4.31) stayed infeasible up to γ₀ = {:.4e}",
+                    "P1 (4.31) stayed infeasible up to γ₀ = {:.4e} with a baseline of (4.20) satisfying the P1 observer sub-block",
                     g0 / 2.0
                 ))
             })?;
