@@ -557,20 +557,22 @@ fn iterative_matrix(
 /// variable,
 ///
 /// ```text
-/// [He(QΘĀ − YC̄), QΘM̄, C_eᵀ, [I; 0]; *, −μI, 0, 0; *, *, −μγI, 0; *, *, *, −μP] ≺ 0.
+/// [He(QΘĀ − YC̄), QΘM̄, C_eᵀ, s·[I; 0]; *, −μI, 0, 0; *, *, −μγI, 0; *, *, *, −μP] ≺ 0.
 /// ```
 ///
-/// With μ = 1 it is the sub-block itself, so it is necessary for P1; with β₁, β₂ and
+/// With μ = s = 1 it is the sub-block itself, so it is necessary for P1; with β₁, β₂ and
 /// β₃…₅/β₁ large the other rows of P1 only need He((A + BK)P) ≺ 0, which the baseline
 /// gives, so it is also sufficient (P1 is feasible iff this block is). By the bounded real
 /// lemma its smallest μ over (Q, X, Y) is the smallest weighted H∞ norm
-/// min ‖[γ^{-1/2} C_e; P^{-1/2}[I 0]](sI − N_o)⁻¹ΘM̄‖∞ over the ASUIOs.
+/// min ‖[γ^{-1/2} C_e; P^{-1/2}[I 0]](sI − N_o)⁻¹ΘM̄‖∞ over the ASUIOs; s > 1 asks the
+/// P₀ part for a margin (at μ = 1 it holds with P/s²).
 #[allow(clippy::too_many_arguments)]
 fn observer_subblock(
     d: &IterationData<'_>,
     P: MatOrVar<'_>,
     mu: ScalarOr,
     gamma: ScalarOr,
+    s: f64,
     Q: MatVar,
     X: MatVar,
     Y: MatVar,
@@ -627,7 +629,7 @@ fn observer_subblock(
                 return Err(LmiError::Invalid("μ and P cannot both be variables".into()))
             }
         };
-        bm = bm.block(0, ipb, id).block(ipb, ipb, pb);
+        bm = bm.block(0, ipb, id * s).block(ipb, ipb, pb);
     }
     Ok(bm)
 }
@@ -660,6 +662,7 @@ pub fn iterative_observer_level(
         MatOrVar::Fixed(P),
         ScalarOr::Var(mu),
         ScalarOr::Fixed(gamma),
+        1.0,
         Q,
         X,
         Y,
@@ -674,10 +677,14 @@ pub fn iterative_observer_level(
 /// γ₀ at which some robustly stabilising baseline (Remark 4.3) leaves P1 of the first
 /// iteration feasible; infeasible means no baseline of (4.20) does at any γ₀. The
 /// variables P, X (= M₀) and γ are those of `rsf`, so [`RobustStateFeedback::gain`] and the
-/// regularisation of (4.20) apply to it unchanged.
+/// regularisation of (4.20) apply to it unchanged. `s` > 1 imposes the block with a margin
+/// (level ≤ 1/s at the solution); the design uses s = 1 (measured on the motivating example:
+/// s = 1.05 and 1.1 raise the min γ₀ from 126 to 187 and 391 and leave the fast observer
+/// pole of P1 in place).
 pub fn iterative_joint_baseline(
     d: &IterationData<'_>,
     rsf: &RobustStateFeedback,
+    s: f64,
 ) -> Result<Problem, LmiError> {
     let (ne, p) = (d.aug.ne(), d.aug.Cbar.nrows());
     let mut problem = rsf.problem.clone();
@@ -694,6 +701,7 @@ pub fn iterative_joint_baseline(
         MatOrVar::Var(rsf.P),
         ScalarOr::Fixed(1.0),
         ScalarOr::Var(rsf.gamma),
+        s,
         Q,
         X,
         Y,
@@ -931,7 +939,7 @@ mod tests {
         let p1 = iterative_observer_step(&d, &P, g).unwrap();
         assert!(p1.problem.solve(&settings).is_err());
         // The joint problem's min γ₀ is above the C_e part of the bound.
-        let jp = iterative_joint_baseline(&d, &rsf).unwrap();
+        let jp = iterative_joint_baseline(&d, &rsf, 1.0).unwrap();
         let js = jp.solve(&settings).unwrap();
         let gj = js.scalar(rsf.gamma).unwrap();
         let ce_part = (T0.transpose() * &Ce.transpose() * &Ce * &T0)

@@ -1278,12 +1278,13 @@ pub fn design_with(
             // The baseline problem: (4.20) alone, or (4.20) with the P1 observer sub-block
             // imposed on P₀ once the regularised (4.20) baseline has left P1 infeasible.
             let mut joint: Option<(Problem, Solution)> = None;
+            let step0_joint = "baseline K0 (4.20) + P1 observer sub-block";
             for _ in 0..24 {
-                let (bp, bopt) = match &joint {
-                    Some((p, o)) => (p, o),
-                    None => (&rsf.problem, &opt),
+                let (bp, bopt, bstep) = match &joint {
+                    Some((p, o)) => (p, o, step0_joint),
+                    None => (&rsf.problem, &opt, step0),
                 };
-                let sol = ctx.regularised_at(step0, bp, bopt, rsf.gamma, rsf.P, rsf.X, g0)?;
+                let sol = ctx.regularised_at(bstep, bp, bopt, rsf.gamma, rsf.P, rsf.X, g0)?;
                 let K0 = rsf.gain(&sol).map_err(ctx.model(step0))?;
                 let P0 = sol.matrix(rsf.P).map_err(ctx.model(step0))?;
                 if p1_feasible(
@@ -1308,8 +1309,9 @@ pub fn design_with(
                 // smallest γ₀ at which some baseline of (4.20) (any robustly stabilising K₀
                 // will do, Remark 4.3) keeps P1 feasible is one LMI problem.
                 let level = observer_level(&mut ctx, &base, &P0, g0);
-                let jp = lmis::iterative_joint_baseline(&base, &rsf).map_err(ctx.model(step0))?;
-                let jstep = format!("{step0} + P1 observer sub-block");
+                let jp =
+                    lmis::iterative_joint_baseline(&base, &rsf, 1.0).map_err(ctx.model(step0))?;
+                let jstep = step0_joint.to_string();
                 ctx.export(&jstep, &jp);
                 match jp.solve(&ctx.settings) {
                     Ok(js) => {
