@@ -174,6 +174,27 @@ fn iterative_designs_the_motivating_example_above_its_p1_threshold() {
 }
 
 #[test]
+fn iterative_confines_the_asuio_poles_to_the_observer_region() {
+    // observer_region applies to P1's (Q, X, Y) (Lemma 1.3 on QN_o); P2 does not see it,
+    // so Prop. 2 still holds. Without it the motivating example's ASUIO has a pole near
+    // −2.6e5 (docs/benchmarks.md).
+    let dm = builtin("motivating").unwrap().design_model();
+    let mut opts = DesignOptions::default();
+    let (a, b) = (-300.0, -1e-3);
+    opts.observer_region = Some(ftc_gateway::design::options::Region {
+        min_real: a,
+        max_real: b,
+    });
+    let d = design(&dm, "motivating", Strategy::Iterative, &opts).unwrap();
+    let eig = &d.report.eigenvalues["observer"];
+    assert!(
+        eig.iter().all(|e| e[0] > a && e[0] < b),
+        "observer eigenvalues {eig:?} outside ({a}, {b})"
+    );
+    assert!(d.report.certificate.hurwitz);
+}
+
+#[test]
 fn aircraft_closed_loop_integrated_strategies_estimate_the_fault() {
     // Sect. 3.7 / 4.6 scenarios with ΔA = 0.05 sin(0.1πt) A_p and the random d1: the
     // sequential and iterative loops stay bounded and track the fault; the iterative one

@@ -386,6 +386,45 @@ pub struct IterationData<'a> {
     pub placement: IdentityPlacement,
     /// Strictness margin.
     pub margin: f64,
+    /// Observer pole strip a < Re λ(N_o) < b imposed on P1's (Q, X, Y) (Lemma 1.3 with
+    /// QN_o = (Q − XC̄)Ā − YC̄); P2 does not see it, so Prop. 2 is unchanged.
+    pub region: Option<(f64, f64)>,
+}
+
+/// The strip of [`IterationData::region`] on (Q, X, Y), if any.
+fn add_asuio_strip(
+    problem: &mut Problem,
+    d: &IterationData<'_>,
+    Q: MatVar,
+    X: MatVar,
+    Y: MatVar,
+) -> Result<(), LmiError> {
+    let Some((a, b)) = d.region else {
+        return Ok(());
+    };
+    if !(a < b) {
+        return Err(LmiError::Invalid(format!(
+            "pole strip needs a < b, got ({a}, {b})"
+        )));
+    }
+    let aug = d.aug;
+    let w = he(
+        (Q.expr() - X.expr().right_mul(&aug.Cbar)).right_mul(&aug.Abar)
+            - Y.expr().right_mul(&aug.Cbar),
+    );
+    problem.add_negative_definite(
+        "Re λ(N_o) < b",
+        family::REGION,
+        w.clone() - Q.expr() * (2.0 * b),
+        d.margin,
+    )?;
+    problem.add_negative_definite(
+        "Re λ(N_o) > a",
+        family::REGION,
+        -w + Q.expr() * (2.0 * a),
+        d.margin,
+    )?;
+    Ok(())
 }
 
 /// Either a decision variable or fixed data, for the blocks of (4.31).
@@ -668,6 +707,7 @@ pub fn iterative_observer_level(
         Y,
     )?;
     problem.add_negative_definite("observer sub-block", family::ITERATIVE, bm, d.margin)?;
+    add_asuio_strip(&mut problem, d, Q, X, Y)?;
     problem.minimize(mu)?;
     Ok(IterativeObserverLevel { problem, mu })
 }
@@ -707,6 +747,7 @@ pub fn iterative_joint_baseline(
         Y,
     )?;
     problem.add_negative_definite("P1 observer sub-block", family::ITERATIVE, bm, d.margin)?;
+    add_asuio_strip(&mut problem, d, Q, X, Y)?;
     Ok(problem)
 }
 
@@ -761,6 +802,7 @@ pub fn iterative_observer_step(
         MatOrVar::Var(Y),
     )?;
     problem.add_negative_definite("iterative LMI", family::ITERATIVE, bm, d.margin)?;
+    add_asuio_strip(&mut problem, d, Q, X, Y)?;
     let obj = betas
         .iter()
         .skip(1)
@@ -926,6 +968,7 @@ mod tests {
             Ce: &Ce,
             placement: IdentityPlacement::Corrected,
             margin: 1e-9,
+            region: None,
         };
         let lv = iterative_observer_level(&d, &P, g).unwrap();
         let mu = lv.problem.solve(&settings).unwrap().scalar(lv.mu).unwrap();

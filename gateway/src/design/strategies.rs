@@ -1273,6 +1273,7 @@ pub fn design_with(
                 Ce: &Ce,
                 placement: opts.iterative.identity_placement,
                 margin: opts.margin(),
+                region: opts.observer_region(),
             };
             let mut baseline = None;
             // The baseline problem: (4.20) alone, or (4.20) with the P1 observer sub-block
@@ -1376,6 +1377,7 @@ pub fn design_with(
                     Ce: &Ce,
                     placement: io.identity_placement,
                     margin: opts.margin(),
+                    region: opts.observer_region(),
                 };
                 let s1 = format!("P1 j={j}");
                 let p1 = lmis::iterative_observer_step(&d, &P, g_prev).map_err(ctx.model(&s1))?;
