@@ -97,10 +97,7 @@ fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
                     &d,
                     if s == Strategy::Iterative { 10 } else { 12 },
                 ),
-                Err(e) => assert!(
-                    name == "motivating" && s == Strategy::Iterative || name.starts_with("random"),
-                    "{name} {s}: {e}"
-                ),
+                Err(e) => assert!(name.starts_with("random"), "{name} {s}: {e}"),
             }
         }
     }
