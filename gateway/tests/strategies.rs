@@ -195,6 +195,30 @@ fn iterative_confines_the_asuio_poles_to_the_observer_region() {
 }
 
 #[test]
+fn iterative_names_the_p1_condition_when_no_baseline_meets_it() {
+    // An observer strip too slow for the sub-block: the level at the regularised baseline
+    // is reported with the condition, and the design returns no gains.
+    let dm = builtin("motivating").unwrap().design_model();
+    let mut opts = DesignOptions::default();
+    opts.observer_region = Some(ftc_gateway::design::options::Region {
+        min_real: -0.5,
+        max_real: -0.1,
+    });
+    let e = design(&dm, "motivating", Strategy::Iterative, &opts)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("P1 (4.31) stayed infeasible"), "{e}");
+    assert!(e.contains("observer sub-block {e, M̄, C_e, P_b}"), "{e}");
+    let level: f64 = e
+        .split("the smallest such norm is ")
+        .nth(1)
+        .and_then(|t| t.split(',').next())
+        .and_then(|t| t.trim().parse().ok())
+        .unwrap_or_else(|| panic!("{e}"));
+    assert!(level > 1.0, "{e}");
+}
+
+#[test]
 fn aircraft_closed_loop_integrated_strategies_estimate_the_fault() {
     // Sect. 3.7 / 4.6 scenarios with ΔA = 0.05 sin(0.1πt) A_p and the random d1: the
     // sequential and iterative loops stay bounded and track the fault; the iterative one

@@ -1331,8 +1331,18 @@ pub fn design_with(
                         | SolveError::NumericalInaccuracy { .. }
                         | SolveError::IterationLimit { .. }),
                     ) => {
+                        let strip = if opts.observer_region().is_some() {
+                            " (within observer_region)"
+                        } else {
+                            ""
+                        };
+                        let joint_verdict = if matches!(e, SolveError::Infeasible { .. }) {
+                            format!("has no solution at any γ₀ ({e})")
+                        } else {
+                            format!("was not solved ({e})")
+                        };
                         return Err(ctx.unsupported(format!(
-                            "P1 (4.31) stayed infeasible: P1 is feasible iff its observer sub-block {{e, M̄, C_e, P_b}} is, i.e. iff some ASUIO has ‖[γ₀^(-1/2) C_e; P₀^(-1/2) [I 0]] (sI − N_o)⁻¹ ΘM̄‖∞ < 1; with the regularised baseline at γ₀ = {g0:.4e} the smallest such norm is {level}, and (4.20) with the sub-block imposed on P₀ has no solution at any γ₀ ({e})"
+                            "P1 (4.31) stayed infeasible: P1 is feasible iff its observer sub-block {{e, M̄, C_e, P_b}} is, i.e. iff some ASUIO{strip} has ‖[γ₀^(-1/2) C_e; P₀^(-1/2) [I 0]] (sI − N_o)⁻¹ ΘM̄‖∞ < 1; with the regularised baseline at γ₀ = {g0:.4e} the smallest such norm is {level}, and (4.20) with the sub-block imposed on P₀ {joint_verdict}"
                         )));
                     }
                     Err(e) => {
