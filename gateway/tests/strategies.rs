@@ -179,12 +179,14 @@ fn iterative_confines_the_asuio_poles_to_the_observer_region() {
     // so Prop. 2 still holds. Without it the motivating example's ASUIO has a pole near
     // −2.6e5 (docs/benchmarks.md).
     let dm = builtin("motivating").unwrap().design_model();
-    let mut opts = DesignOptions::default();
     let (a, b) = (-300.0, -1e-3);
-    opts.observer_region = Some(ftc_gateway::design::options::Region {
-        min_real: a,
-        max_real: b,
-    });
+    let opts = DesignOptions {
+        observer_region: Some(ftc_gateway::design::options::Region {
+            min_real: a,
+            max_real: b,
+        }),
+        ..Default::default()
+    };
     let d = design(&dm, "motivating", Strategy::Iterative, &opts).unwrap();
     let eig = &d.report.eigenvalues["observer"];
     assert!(
@@ -199,11 +201,13 @@ fn iterative_names_the_p1_condition_when_no_baseline_meets_it() {
     // An observer strip too slow for the sub-block: the level at the regularised baseline
     // is reported with the condition, and the design returns no gains.
     let dm = builtin("motivating").unwrap().design_model();
-    let mut opts = DesignOptions::default();
-    opts.observer_region = Some(ftc_gateway::design::options::Region {
-        min_real: -0.5,
-        max_real: -0.1,
-    });
+    let opts = DesignOptions {
+        observer_region: Some(ftc_gateway::design::options::Region {
+            min_real: -0.5,
+            max_real: -0.1,
+        }),
+        ..Default::default()
+    };
     let e = design(&dm, "motivating", Strategy::Iterative, &opts)
         .unwrap_err()
         .to_string();
