@@ -600,25 +600,11 @@ fn random_ch5_plant(n: usize, p: usize, seed: u64) -> DesignModel {
 
 #[test]
 fn every_chapter5_lmi_agrees_with_cvxpy_clarabel() {
-    let dir = common::scratch("ch5-peer");
-    let mut cases: Vec<(String, f64, f64)> = Vec::new();
-    let mut files = Vec::new();
-    let mut add = |label: String, d: &Design| {
-        for (i, sp) in d.problems.iter().enumerate() {
-            let name = format!("{label}-{i:02}");
-            let path = dir.join(format!("{name}.json"));
-            std::fs::write(&path, sp.problem.to_json()).unwrap();
-            files.push(path);
-            // The min-γ problem at 1e-4; the regularisation stages (flat optima that only
-            // condition the gains) at 1e-1, as in tests/strategy_peer.rs.
-            let tol = if sp.step.contains("regularised") {
-                1e-1
-            } else {
-                1e-4
-            };
-            cases.push((name, sp.objective, tol));
-        }
-    };
+    // The min-γ problems at 1e-4; the regularisation stages (flat optima that only
+    // condition the gains) at 1e-1, as in tests/strategy_peer.rs.
+    let mut peer = common::PeerCheck::new("ch5-peer");
+    let mut add =
+        |label: String, d: &Design| peer.design(&label, d, usize::MAX, common::min_gamma_tol);
     let dc = builtin("dc-motor").unwrap().design_model();
     add(
         "dc-state".into(),
@@ -707,44 +693,11 @@ fn every_chapter5_lmi_agrees_with_cvxpy_clarabel() {
     ] {
         let (p, _, _) = book_problem(plant, state, &Y, Ce);
         let sol = p.solve(&settings).unwrap();
-        let path = dir.join(format!("{label}.json"));
-        std::fs::write(&path, p.to_json()).unwrap();
-        files.push(path);
-        cases.push((label.to_string(), sol.objective, 1e-4));
+        peer.problem(label.to_string(), &p.to_json(), sol.objective, 1e-4);
     }
-    let out = dir.join("result.json");
-    let mut args: Vec<&Path> = vec![
-        Path::new("--solvers"),
-        Path::new("CLARABEL"),
-        Path::new("--out"),
-        &out,
-    ];
-    args.extend(files.iter().map(|p| p.as_path()));
-    common::run_peer("solve_lmi.py", &args);
-    let res: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    let mut failures = Vec::new();
-    let mut worst = (0.0, String::new());
-    for (name, ours, tol) in &cases {
-        let r = &res[name]["CLARABEL"];
-        let Some(peer) = r["objective"].as_f64() else {
-            panic!("{name}: cvxpy/CLARABEL did not solve it ({})", r["status"]);
-        };
-        let e = common::rel(*ours, peer);
-        if *tol < 1e-3 && e > worst.0 {
-            worst = (e, name.clone());
-        }
-        if e >= *tol {
-            failures.push(format!(
-                "{name}: Rust {ours} vs cvxpy {peer} (rel {e:.2e}, tol {tol:.0e})"
-            ));
-        }
-    }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    let r = peer.run();
     eprintln!(
         "{} chapter 5 LMIs agree with cvxpy; worst min-γ problem {:.2e} at {}",
-        cases.len(),
-        worst.0,
-        worst.1
+        r.checked, r.worst_tight.0, r.worst_tight.1
     );
 }

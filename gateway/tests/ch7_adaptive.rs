@@ -609,9 +609,6 @@ fn random_plant(n: usize, general: bool, seed: u64) -> DesignModel {
 
 #[test]
 fn every_chapter7_lmi_agrees_with_cvxpy_clarabel() {
-    let dir = common::scratch("ch7-peer");
-    let mut cases = Vec::new();
-    let mut files = Vec::new();
     let mut designs = vec![
         ("dc-motor".to_string(), designed("dc-motor-tracking")),
         ("aircraft".to_string(), designed("lateral-aircraft")),
@@ -648,52 +645,16 @@ fn every_chapter7_lmi_agrees_with_cvxpy_clarabel() {
             assert!(found, "no seeded random {n}-state plant (general = {general}) met the chapter 7 assumptions");
         }
     }
+    // Theorem 7.2 and the state-feedback fallback's min-γ (2.27) with its pole strip at
+    // 1e-4; the regularisation stages of the latter (flat optima that only condition the
+    // gain) at 1e-1, as tests/strategy_peer.rs.
+    let mut peer = common::PeerCheck::new("ch7-peer");
     for (label, d) in &designs {
-        // Theorem 7.2 and the state-feedback fallback's min-γ (2.27) with its pole strip at
-        // 1e-4; the regularisation stages of the latter (flat optima that only condition
-        // the gain) at 1e-1, as tests/strategy_peer.rs.
-        for (i, sp) in d.problems.iter().enumerate() {
-            let name = format!("{label}-{i:02}");
-            let path = dir.join(format!("{name}.json"));
-            std::fs::write(&path, sp.problem.to_json()).unwrap();
-            files.push(path);
-            let tol = if sp.step.contains("regularised") {
-                1e-1
-            } else {
-                1e-4
-            };
-            cases.push((name, sp.objective, tol));
-        }
+        peer.design(label, d, usize::MAX, common::min_gamma_tol);
     }
-    let out = dir.join("result.json");
-    let mut args: Vec<&Path> = vec![
-        Path::new("--solvers"),
-        Path::new("CLARABEL"),
-        Path::new("--out"),
-        &out,
-    ];
-    args.extend(files.iter().map(|p| p.as_path()));
-    common::run_peer("solve_lmi.py", &args);
-    let res: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    let mut failures = Vec::new();
-    let mut worst = 0.0f64;
-    for (name, ours, tol) in &cases {
-        let r = &res[name]["CLARABEL"];
-        let Some(peer) = r["objective"].as_f64() else {
-            panic!("{name}: cvxpy/CLARABEL did not solve it ({})", r["status"]);
-        };
-        let e = common::rel(*ours, peer);
-        if *tol < 1e-3 {
-            worst = worst.max(e);
-        }
-        if e >= *tol {
-            failures.push(format!("{name}: Rust {ours} vs cvxpy {peer} (rel {e:.2e})"));
-        }
-    }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    let r = peer.run();
     eprintln!(
-        "{} Theorem 7.2 problems agree with cvxpy (worst rel {worst:.2e})",
-        cases.len()
+        "{} Theorem 7.2 problems agree with cvxpy (worst rel {:.2e} at {})",
+        r.checked, r.worst_tight.0, r.worst_tight.1
     );
 }

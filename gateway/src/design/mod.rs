@@ -16,4 +16,6 @@ pub mod simultaneous;
 pub mod strategies;
 
 pub use options::DesignOptions;
-pub use strategies::{design, design_with, Design, DesignError, DesignReport, Strategy};
+pub use strategies::{
+    design, design_with, Design, DesignError, DesignReport, SolvedProblem, Strategy,
+};
