@@ -11,6 +11,7 @@
 
 mod common;
 
+use common::procs::{csv, emulator_bin, gateway_bin, json, wait_ready_key as wait_ready, Proc};
 use ftc_can::signal_map::CanSignalMap;
 use ftc_gateway::app::demo::fe_rmse;
 use plants::record::Recording;
@@ -18,105 +19,11 @@ use plants::scenario::Scenario;
 use plants::sim::Simulator;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
-
-fn gateway_bin() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_ftc-gateway"))
-}
-
-fn emulator_bin() -> PathBuf {
-    let p = gateway_bin().with_file_name("plant-emulator");
-    assert!(
-        p.exists(),
-        "{} not built (cargo test --workspace)",
-        p.display()
-    );
-    p
-}
 
 fn root() -> PathBuf {
     common::repo_root()
-}
-
-/// A child killed on drop, so a failing test leaves nothing running.
-struct Proc(Child, &'static str, PathBuf);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-impl Proc {
-    fn spawn(name: &'static str, cmd: &mut Command, dir: &Path) -> Proc {
-        let err = dir.join(format!("{name}.stderr"));
-        let child = cmd
-            .current_dir(root())
-            .env("OPENBLAS_NUM_THREADS", "1")
-            .env("FTC_CACHE_DIR", dir.join("cache"))
-            .stdout(Stdio::null())
-            .stderr(std::fs::File::create(&err).unwrap())
-            .spawn()
-            .unwrap_or_else(|e| panic!("starting {name}: {e}"));
-        Proc(child, name, err)
-    }
-
-    fn stderr(&self) -> String {
-        format!(
-            "{}: {}",
-            self.1,
-            std::fs::read_to_string(&self.2).unwrap_or_default()
-        )
-    }
-
-    fn wait(&mut self, limit: Duration) -> std::process::ExitStatus {
-        let t0 = Instant::now();
-        loop {
-            if let Some(s) = self.0.try_wait().unwrap() {
-                return s;
-            }
-            assert!(
-                t0.elapsed() < limit,
-                "{} did not finish: {}",
-                self.1,
-                self.stderr()
-            );
-            std::thread::sleep(Duration::from_millis(20));
-        }
-    }
-}
-
-fn wait_ready(p: &Path, key: &str, proc: &mut Proc) -> String {
-    let t0 = Instant::now();
-    loop {
-        if let Ok(t) = std::fs::read_to_string(p) {
-            if let Ok(v) = serde_json::from_str::<Value>(&t) {
-                return v[key].as_str().unwrap().to_string();
-            }
-        }
-        if let Some(s) = proc.0.try_wait().unwrap() {
-            panic!(
-                "{} exited ({s}) before it was ready: {}",
-                proc.1,
-                proc.stderr()
-            );
-        }
-        assert!(t0.elapsed() < Duration::from_secs(60), "no ready file");
-        std::thread::sleep(Duration::from_millis(20));
-    }
-}
-
-fn json(p: &Path) -> Value {
-    serde_json::from_str(
-        &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
-    )
-    .unwrap()
-}
-
-fn csv(p: &Path) -> Recording {
-    Recording::read_csv(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
 fn peer(args: &[&str]) -> Value {

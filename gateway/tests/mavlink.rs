@@ -9,29 +9,16 @@
 
 mod common;
 
+use common::procs::{csv, emulator_bin, gateway_bin, json, wait_ready, Proc};
 use ftc_gateway::app::demo::fe_rmse;
 use plants::record::Recording;
 use plants::scenario::Scenario;
 use plants::sim::Simulator;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::sync::OnceLock;
-use std::time::{Duration, Instant};
-
-fn gateway_bin() -> PathBuf {
-    PathBuf::from(env!("CARGO_BIN_EXE_ftc-gateway"))
-}
-
-fn emulator_bin() -> PathBuf {
-    let p = gateway_bin().with_file_name("plant-emulator");
-    assert!(
-        p.exists(),
-        "{} not built — run the tests with `cargo test --workspace` (scripts/test)",
-        p.display()
-    );
-    p
-}
+use std::time::Duration;
 
 fn scenario_path(name: &str) -> PathBuf {
     common::repo_root().join("config/scenarios").join(name)
@@ -56,96 +43,6 @@ fn gains() -> &'static PathBuf {
     })
 }
 
-/// A child process killed on drop (a failing test leaves nothing running).
-struct Proc(Child, &'static str, PathBuf);
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-impl Proc {
-    fn stderr(&self) -> String {
-        std::fs::read_to_string(&self.2).unwrap_or_default()
-    }
-
-    fn wait(&mut self, limit: Duration) -> std::process::ExitStatus {
-        let t0 = Instant::now();
-        loop {
-            if let Some(s) = self.0.try_wait().unwrap() {
-                return s;
-            }
-            assert!(
-                t0.elapsed() < limit,
-                "{} did not finish within {limit:?}:\n{}",
-                self.1,
-                self.stderr()
-            );
-            std::thread::sleep(Duration::from_millis(10));
-        }
-    }
-
-    fn term(&mut self) -> std::process::ExitStatus {
-        self.signal(libc::SIGTERM)
-    }
-
-    fn signal(&mut self, sig: libc::c_int) -> std::process::ExitStatus {
-        // SAFETY: kill(2) on our own child with a valid signal number.
-        unsafe {
-            libc::kill(self.0.id() as libc::pid_t, sig);
-        }
-        self.wait(Duration::from_secs(20))
-    }
-}
-
-fn spawn(name: &'static str, cmd: &mut Command, dir: &Path) -> Proc {
-    let err = dir.join(format!("{name}.stderr"));
-    let child = cmd
-        .stdin(Stdio::null())
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(&err).unwrap())
-        .env("OPENBLAS_NUM_THREADS", "1")
-        .env("FTC_CACHE_DIR", dir.join("cache"))
-        .spawn()
-        .unwrap_or_else(|e| panic!("starting {name}: {e}"));
-    Proc(child, name, err)
-}
-
-fn wait_ready(p: &Path, proc: &mut Proc) -> String {
-    let t0 = Instant::now();
-    loop {
-        if let Ok(s) = std::fs::read_to_string(p) {
-            if !s.is_empty() {
-                return s;
-            }
-        }
-        if let Some(s) = proc.0.try_wait().unwrap() {
-            panic!(
-                "{} exited ({s}) before listening:\n{}",
-                proc.1,
-                proc.stderr()
-            );
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(30),
-            "{} never listened",
-            proc.1
-        );
-        std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
-fn json(p: &Path) -> Value {
-    let t = std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-    serde_json::from_str(&t).unwrap()
-}
-
-fn csv(p: &Path) -> Recording {
-    Recording::read_csv(&std::fs::read_to_string(p).unwrap()).unwrap()
-}
-
 fn emulator(dir: &Path, scenario: &Path, extra: &[&str]) -> (Proc, String) {
     emulator_on(dir, scenario, "udpin:127.0.0.1:0", extra)
 }
@@ -154,7 +51,7 @@ fn emulator(dir: &Path, scenario: &Path, extra: &[&str]) -> (Proc, String) {
 fn emulator_on(dir: &Path, scenario: &Path, link: &str, extra: &[&str]) -> (Proc, String) {
     let ready = dir.join("emulator.ready");
     let _ = std::fs::remove_file(&ready);
-    let mut p = spawn(
+    let mut p = Proc::spawn(
         "plant-emulator",
         Command::new(emulator_bin())
             .arg("--scenario")
@@ -183,7 +80,7 @@ fn gateway(dir: &Path, args: &[&str]) -> Proc {
 
 /// The gateway with only `args` (gains or strategy among them) and the recordings.
 fn gateway_raw(dir: &Path, args: &[&str]) -> Proc {
-    spawn(
+    Proc::spawn(
         "ftc-gateway",
         Command::new(gateway_bin())
             .arg("run")

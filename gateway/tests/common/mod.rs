@@ -5,6 +5,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+pub(crate) mod procs;
+
 /// One at a time: the cross-process tests that start two or three processes exchanging a
 /// frame per period take this lock. On the 2-core reference machine, running them in
 /// parallel makes the scheduler, not the code, decide the timing-sensitive counts (the
