@@ -72,6 +72,40 @@ fn emulator_on(dir: &Path, scenario: &Path, link: &str, extra: &[&str]) -> (Proc
     (p, addr)
 }
 
+/// The port of the gateway's `link` ("plant" or "controller") from its JSON ready file.
+fn ready_port(ready: &Path, link: &str, gw: &mut Proc) -> String {
+    common::procs::wait_ready_key(ready, link, gw)
+        .rsplit(':')
+        .next()
+        .unwrap()
+        .to_string()
+}
+
+/// The gateway in augment mode between the emulator at `addr` and a controller link on
+/// an ephemeral port (returned), with the designed gains.
+fn augment_gateway(dir: &Path, sc: &Path, addr: &str) -> (Proc, String) {
+    let ready = dir.join("gateway.ready");
+    let mut gw = gateway(
+        dir,
+        &[
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--mode",
+            "augment",
+            "--plant-link",
+            &format!("udpout:{addr}"),
+            "--controller-link",
+            "udpin:127.0.0.1:0",
+            "--ready-file",
+            ready.to_str().unwrap(),
+            "--timeout-periods",
+            "2000",
+        ],
+    );
+    let port = ready_port(&ready, "controller", &mut gw);
+    (gw, port)
+}
+
 fn gateway(dir: &Path, args: &[&str]) -> Proc {
     let mut with_gains = vec!["--gains", gains().to_str().unwrap()];
     with_gains.extend_from_slice(args);
@@ -317,32 +351,7 @@ fn augment_mode_compensates_the_fault_of_a_pymavlink_controller() {
     // B: the same controller through the gateway in augment mode.
     let dir = common::scratch("mav-augment-b");
     let (mut emu, addr) = emulator(&dir, &sc, &[]);
-    let ready = dir.join("gateway.ready");
-    let mut gw = gateway(
-        &dir,
-        &[
-            "--scenario",
-            sc.to_str().unwrap(),
-            "--mode",
-            "augment",
-            "--plant-link",
-            &format!("udpout:{addr}"),
-            "--controller-link",
-            "udpin:127.0.0.1:0",
-            "--ready-file",
-            ready.to_str().unwrap(),
-            "--timeout-periods",
-            "2000",
-        ],
-    );
-    let r: Value = serde_json::from_str(&wait_ready(&ready, &mut gw)).unwrap();
-    let fc_port = r["controller"]
-        .as_str()
-        .unwrap()
-        .rsplit(':')
-        .next()
-        .unwrap()
-        .to_string();
+    let (mut gw, fc_port) = augment_gateway(&dir, &sc, &addr);
     let out = dir.join("fc.json");
     assert_ok(
         &peer(&["fc", &fc_port, out.to_str().unwrap()]),
@@ -380,32 +389,7 @@ fn failure_injected_from_python_through_the_gateway_is_acknowledged_and_estimate
     let sc = scenario_path("helicopter-case1.toml");
     let dir = common::scratch("mav-inject");
     let (mut emu, addr) = emulator(&dir, &sc, &["--failure-injection"]);
-    let ready = dir.join("gateway.ready");
-    let mut gw = gateway(
-        &dir,
-        &[
-            "--scenario",
-            sc.to_str().unwrap(),
-            "--mode",
-            "augment",
-            "--plant-link",
-            &format!("udpout:{addr}"),
-            "--controller-link",
-            "udpin:127.0.0.1:0",
-            "--ready-file",
-            ready.to_str().unwrap(),
-            "--timeout-periods",
-            "2000",
-        ],
-    );
-    let r: Value = serde_json::from_str(&wait_ready(&ready, &mut gw)).unwrap();
-    let fc_port = r["controller"]
-        .as_str()
-        .unwrap()
-        .rsplit(':')
-        .next()
-        .unwrap()
-        .to_string();
+    let (mut gw, fc_port) = augment_gateway(&dir, &sc, &addr);
     let out = dir.join("fc.json");
     assert_ok(
         &peer(&[
@@ -518,14 +502,7 @@ fn bad_input_is_dropped_and_link_loss_triggers_failsafe_and_recovery() {
             "40",
         ],
     );
-    let r: Value = serde_json::from_str(&wait_ready(&ready, &mut gw)).unwrap();
-    let port = r["plant"]
-        .as_str()
-        .unwrap()
-        .rsplit(':')
-        .next()
-        .unwrap()
-        .to_string();
+    let port = ready_port(&ready, "plant", &mut gw);
     let out = dir.join("plant.json");
     assert_ok(
         &peer(&["plant", &port, out.to_str().unwrap()]),
