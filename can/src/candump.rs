@@ -45,12 +45,21 @@ impl<W: Write> CandumpWriter<W> {
 
     /// Log one frame seen at `unix_us` (µs since the Unix epoch).
     pub fn write(&mut self, unix_us: u64, frame: &CanFrame) -> io::Result<()> {
+        let iface = std::mem::take(&mut self.iface);
+        let r = self.write_on(unix_us, &iface, frame);
+        self.iface = iface;
+        r
+    }
+
+    /// Log one frame seen on another interface `iface` (one log of several buses, as
+    /// `candump -l any` writes it).
+    pub fn write_on(&mut self, unix_us: u64, iface: &str, frame: &CanFrame) -> io::Result<()> {
         writeln!(
             self.out,
             "({}.{:06}) {} {}",
             unix_us / 1_000_000,
             unix_us % 1_000_000,
-            self.iface,
+            iface,
             frame
         )?;
         self.lines += 1;

@@ -784,6 +784,18 @@ fn augment_over_can_compensates_the_fault_of_a_python_can_controller() {
     // the estimates every 10th period
     assert!(fb["seen"].as_u64().unwrap() >= 20000, "{fb}");
     assert_eq!(fb["from_gateway"]["0x181"], 2000, "{fb}");
+    // Both segments are in the gateway's candump log, each under its own interface.
+    let log = std::fs::read_to_string(dir.join("gateway.log")).unwrap();
+    let mut per_iface = std::collections::BTreeMap::<String, usize>::new();
+    for line in log.lines() {
+        let l = ftc_can::candump::parse_line(line).unwrap();
+        *per_iface.entry(l.iface).or_default() += 1;
+    }
+    // Measured 82 360 / 82 249: SYNC, measurement frames and command per period on each.
+    assert!(
+        per_iface.len() == 2 && per_iface.values().all(|&n| n > 3 * 20000),
+        "plant (slcan0) and controller (slcan1) segments in the candump log: {per_iface:?}"
+    );
     let truth = csv(&dir.join("truth.csv"));
     let lp = csv(&dir.join("loop.csv"));
     // the command on the plant's bus is the baseline plus the compensation, clamped

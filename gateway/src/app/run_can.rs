@@ -44,8 +44,9 @@
 //! failsafe: the waiting period and every later one get the failsafe command until the
 //! controller speaks again. The emulator's `stopped` heartbeat ends the run. Error frames
 //! and frames the DBC cannot carry (FD on a classic message, wrong DLC, RTR) are counted
-//! and dropped, the first of each kind logged. Every frame in and out on the plant link
-//! goes to the candump log (`--tlog PATH`).
+//! and dropped, the first of each kind logged. Every frame in and out goes to the candump
+//! log (`--tlog PATH`): the plant link's under its interface name, in augment the
+//! controller link's under its own (see `distinct_iface`).
 
 use crate::gains::Gains;
 use crate::hil::config::{ClockMode, GatewayFile, Mode};
@@ -871,6 +872,31 @@ impl CanGateway {
     }
 }
 
+/// The controller link's interface name in the candump log: its own, or, when both links
+/// have the same name (two SLCAN links are both `slcan0`), the next free number
+/// (`slcan1`), so the two segments stay apart in the log.
+fn distinct_iface(controller: &str, plant: &str) -> String {
+    if controller != plant {
+        return controller.to_string();
+    }
+    let stem = controller.trim_end_matches(|c: char| c.is_ascii_digit());
+    let n: u64 = controller[stem.len()..].parse().unwrap_or(0);
+    format!("{stem}{}", n + 1)
+}
+
+#[cfg(test)]
+mod iface_tests {
+    use super::distinct_iface;
+
+    #[test]
+    fn the_controller_segment_gets_its_own_name_in_the_log() {
+        assert_eq!(distinct_iface("vcan1", "vcan0"), "vcan1");
+        assert_eq!(distinct_iface("slcan0", "slcan0"), "slcan1");
+        assert_eq!(distinct_iface("can9", "can9"), "can10");
+        assert_eq!(distinct_iface("x", "x"), "x1");
+    }
+}
+
 /// What `run` reports on CAN (JSON).
 #[derive(Clone, Debug, Serialize)]
 pub struct CanRunReport {
@@ -1208,6 +1234,11 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
         ),
         None => None,
     };
+    // The controller's segment goes into the same log under its own interface name.
+    let ctl_iface = controller
+        .as_ref()
+        .map(|c| distinct_iface(c.iface(), link.iface()))
+        .unwrap_or_default();
     let mut csv = match &args.csv {
         Some(path) => {
             let mut w = BufWriter::new(
@@ -1280,6 +1311,10 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
                         .context("sending on the controller's CAN link")?
                     {
                         sent += 1;
+                        if let Some(l) = log.as_mut() {
+                            l.write_on(unix_us_now(), &ctl_iface, &f)
+                                .context("writing the candump log")?;
+                        }
                     }
                 }
                 (LinkId::Controller, None) => {}
@@ -1346,7 +1381,13 @@ pub async fn run(args: &RunArgs) -> Result<CanRunReport> {
             }
             r = recv_opt(&mut controller) => {
                 match r {
-                    Ok(f) => core.handle_frame(now_ns(), LinkId::Controller, &f, &mut out),
+                    Ok(f) => {
+                        if let Some(l) = log.as_mut() {
+                            l.write_on(unix_us_now(), &ctl_iface, &f)
+                                .context("writing the candump log")?;
+                        }
+                        core.handle_frame(now_ns(), LinkId::Controller, &f, &mut out)
+                    }
                     // the controller went away: its silence is the controller failsafe's
                     // business; keep the plant's loop running
                     Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
