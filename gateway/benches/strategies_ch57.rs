@@ -105,14 +105,23 @@ fn random_ch7_plant(n: usize, seed: u64) -> DesignModel {
 
 /// A seeded random plant for chapter 6 (the family of tests/ch6_decoupling.rs: m = n/4,
 /// p = n/2, two disturbances, F = first column of B, ΔA = 0.1·F₀·0.1): the first of six
-/// seeds that Algorithm 6.1 designs, or the last tried with the reason it was refused.
-fn random_ch6_plant(n: usize) -> (DesignModel, Option<String>) {
+/// seeds that Algorithm 6.1 designs, or the last tried with the reason it was refused;
+/// with the accepted design and its wall time (reused as the single timed run from 16
+/// states, where one design takes minutes).
+///
+/// A = 0.5·G/√n − I (G standard normal), as for chapter 5. The earlier G/√n − 0.3·I has
+/// eigenvalues up to Re ≈ +0.7 (max Re λ = +0.66 / +0.45 for the 16/24-state seeds); Theorem
+/// 6.1 then needs a large K on states the n/2 outputs do not see, and P1's (6.97) at j = 1
+/// is infeasible for every observer gain: the disturbances that move x only inside ker C
+/// reach B_e e = −K e_x + … with gain 4.42 / 1.92 ≥ 1 (`fe_coupling_unobserved_gain`; the
+/// exact optimum over L is 8.35 / 2.08, CLARABEL and SCS agree). docs/bench-strategies.md.
+fn random_ch6_plant(n: usize) -> (DesignModel, Option<String>, Option<(Design, f64)>) {
     let mut why = None;
     let mut last = None;
     for seed in 0..6u64 {
         let mut rng = SeededRng::new(70 + 13 * n as u64 + seed);
         let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
-        let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.3;
+        let A = rng.normal_matrix(n, n) * (0.5 / (n as f64).sqrt()) - DMatrix::identity(n, n);
         let B = rng.normal_matrix(n, m);
         let C = rng.normal_matrix(p, n);
         let mut dm = DesignModel::linear(A, B.clone(), C);
@@ -122,18 +131,19 @@ fn random_ch6_plant(n: usize) -> (DesignModel, Option<String>) {
         dm.fault_names = vec!["fa".into()];
         dm.M = Some(DMatrix::identity(n, n) * 0.1);
         dm.N = Some(DMatrix::identity(n, n) * 0.1);
+        let t0 = Instant::now();
         match design(
             &dm,
-            "random",
+            &format!("random-{n}"),
             Strategy::RobustDecoupling,
             &DesignOptions::default(),
         ) {
-            Ok(_) => return (dm, None),
+            Ok(d) => return (dm, None, Some((d, t0.elapsed().as_secs_f64()))),
             Err(e) => why = Some(e.to_string()),
         }
         last = Some(dm);
     }
-    (last.unwrap(), why)
+    (last.unwrap(), why, None)
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -206,23 +216,33 @@ fn design_table() {
     if let Some(only) = &only {
         cases.retain(|(_, _, s)| s.name() == only);
     }
+    let mut searched = std::collections::BTreeMap::new();
     if only.as_deref().is_none_or(|o| o == "robust-decoupling") {
         for n in [4usize, 8, 16, 24] {
-            let (dm, why) = random_ch6_plant(n);
+            let (dm, why, done) = random_ch6_plant(n);
             if let Some(w) = why {
                 println!("random-{n} robust-decoupling: no seed of six designs ({w})");
+            }
+            if let Some(d) = done {
+                searched.insert(cases.len(), d);
             }
             cases.push((format!("random-{n}"), dm, Strategy::RobustDecoupling));
         }
     }
     let mut rows = Vec::new();
-    for (name, dm, s) in &cases {
+    for (i, (name, dm, s)) in cases.iter().enumerate() {
         let opts = DesignOptions::default();
         let runs = if dm.n() >= 16 { 1 } else { 5 };
         let mut times = Vec::new();
         let mut last: Option<Design> = None;
         let mut failed = None;
-        for _ in 0..runs {
+        if runs == 1 {
+            if let Some((d, t)) = searched.remove(&i) {
+                times.push(t);
+                last = Some(d);
+            }
+        }
+        for _ in times.len()..runs {
             let t0 = Instant::now();
             match design(dm, name, *s, &opts) {
                 Ok(d) => last = Some(d),

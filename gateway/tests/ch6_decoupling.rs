@@ -166,6 +166,13 @@ fn aircraft_simulation_estimates_the_staircase_fault() {
     assert!(xmax < 2.0, "max |x| {xmax}");
 }
 
+/// m = n/4, p = n/2, two disturbances, F = first column of B, M = N = 0.1·I, and
+/// A = G/√n − 0.3·I (G standard normal). Its eigenvalues reach Re ≈ +0.7: at 4 and 6 states
+/// seeds that design are found, at 16/24 P1 j = 1 is infeasible for every observer gain
+/// (`sixteen_state_random_plant_is_refused_by_the_unobserved_gain`), so the bench uses
+/// A = 0.5·G/√n − I. (With that family here, the regularisation stage 1 of P1 j = 1 at 6
+/// states, max t, came out 0.0550 in Rust and 0.0487 in cvxpy + CLARABEL, outside the
+/// 1e-1 of the stages: not investigated, so this test keeps the family it was written for.)
 fn random_plant(n: usize, seed: u64) -> DesignModel {
     let mut rng = SeededRng::new(seed);
     let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
@@ -192,7 +199,8 @@ fn every_chapter6_lmi_agrees_with_cvxpy_clarabel() {
         designed("aircraft", Strategy::RobustDecoupling),
     )];
     // (6.97) keeps the accumulated R_known block, so P1 is not feasible for every plant
-    // (Prop. 6.1 covers the single-R (6.87) only): take the first seeds that are.
+    // (Prop. 6.1 covers the single-R (6.87) only; the design refuses by the necessary
+    // condition `fe_coupling_unobserved_gain` ≥ 1): take the first seeds that design.
     for n in [4usize, 6] {
         let mut o = DesignOptions::default();
         o.decoupling.max_iterations = 4;
@@ -261,4 +269,27 @@ fn every_chapter6_lmi_agrees_with_cvxpy_clarabel() {
         "{} chapter 6 LMIs agree with cvxpy ({tight} at 1e-4)",
         cases.len()
     );
+}
+
+#[test]
+fn sixteen_state_random_plant_is_refused_by_the_unobserved_gain() {
+    // The bench's first 16-state seed in this test's family A = G/√n − 0.3·I (max Re λ =
+    // +0.66): Theorem 6.1 designs K⁽⁰⁾, W⁽⁰⁾, and P1 j = 1 is refused before the solve,
+    // by name and with the measured gain (4.42 measured; cvxpy's optimum over L is 8.35
+    // with CLARABEL and SCS). The same seed in the bench's A = 0.5·G/√n − I designs.
+    let dm = random_plant(16, 70 + 13 * 16);
+    let e = design(
+        &dm,
+        "random",
+        Strategy::RobustDecoupling,
+        &DesignOptions::default(),
+    )
+    .map(|_| ())
+    .expect_err("the 16-state plant of seed 278 designed");
+    let e = e.to_string();
+    assert!(
+        e.contains("P1 j=1") && e.contains("(6.97) is infeasible whatever L"),
+        "{e}"
+    );
+    eprintln!("{e}");
 }

@@ -229,6 +229,63 @@ pub fn fe_problem(
     })
 }
 
+/// A certain lower bound on what P1's (6.97) needs of the observer, cheap enough to run
+/// before every P1 solve. Returns `(bound, ω)`, or None if no grid frequency could be used.
+///
+/// Derivation. Take the Schur complement of (6.97) in its M̂, ẽ_known, ẽ_new blocks (the
+/// constant x̃ block is checked apart): with L = Q⁻¹Y, R_known = V̄⁻¹ and R ≻ 0,
+/// `He(Q(Ā − LC̄)) + QM̂̄M̂̄ᵀQ + B_eᵀV̄B_e + B_eᵀR⁻¹B_e ≺ 0`. Dropping B_eᵀR⁻¹B_e ⪰ 0 leaves
+/// the bounded-real inequality, so P1 needs an L with Ā − LC̄ Hurwitz and
+/// `‖V̄^{1/2}B_e(sI − Ā + LC̄)⁻¹M̂̄‖∞ < 1` (R only adds to the left side; Prop. 6.1's
+/// argument, R → ∞ and Q → 0, works for the single-R (6.87) but not here, where
+/// B_eᵀV̄B_e is data). For jω not an eigenvalue of Ā, a disturbance w with
+/// `C̄(jωI − Ā)⁻¹M̂̄w = 0` gives ξ = (jωI − Ā)⁻¹M̂̄w with C̄ξ = 0, hence
+/// (jωI − Ā + LC̄)ξ = M̂̄w for every L: the observer does not see it, and
+/// `T_L(jω)w = V̄^{1/2}B_e(jωI − Ā)⁻¹M̂̄w`. So for every L,
+/// `‖T_L‖∞ ≥ σ_max(V̄^{1/2}B_e(jωI − Ā)⁻¹M̂̄·Π(ω))` with Π(ω) the orthogonal projector onto
+/// ker C̄(jωI − Ā)⁻¹M̂̄. This returns the largest value over a logarithmic grid of
+/// ω ∈ [10⁻³, 10³] rad/s (ω = 0 is an eigenvalue of Ā, the fault integrators); every grid
+/// value is a valid bound, so `bound ≥ 1` proves P1 infeasible whatever Q, Y, R and γ₂.
+/// (With M̂̄ = [M̂; 0; 0] and Ā's fault rows undriven, this is the gain from the
+/// disturbances that move x only inside ker C to K·x: large K on states the outputs do not
+/// see cannot be estimated fast enough.)
+pub fn fe_coupling_unobserved_gain(
+    Abar: &DMatrix<f64>,
+    Cbar: &DMatrix<f64>,
+    Be: &DMatrix<f64>,
+    Mhat_bar: &DMatrix<f64>,
+    Vbar: &DMatrix<f64>,
+) -> Option<(f64, f64)> {
+    use nalgebra::Complex;
+    let c = |x: &DMatrix<f64>| x.map(|v| Complex::new(v, 0.0));
+    let ne = Abar.nrows();
+    let Vh = c(&(super::checks::sqrtm_spd(Vbar) * Be));
+    let (Ac, Cc, Mc) = (c(Abar), c(Cbar), c(Mhat_bar));
+    let nw = Mhat_bar.ncols();
+    let mut best: Option<(f64, f64)> = None;
+    for k in 0..=120 {
+        let w = 10f64.powf(-3.0 + 6.0 * k as f64 / 120.0);
+        let jw = DMatrix::<Complex<f64>>::identity(ne, ne) * Complex::new(0.0, w) - &Ac;
+        let Some(X) = jw.lu().solve(&Mc) else {
+            continue;
+        };
+        let Gy = &Cc * &X;
+        let Ok(Gy_pinv) = Gy.clone().pseudo_inverse(1e-12 * Gy.norm().max(1e-300)) else {
+            continue;
+        };
+        let Pi = DMatrix::<Complex<f64>>::identity(nw, nw) - Gy_pinv * &Gy;
+        let g = (&Vh * &X * Pi)
+            .singular_values()
+            .iter()
+            .cloned()
+            .fold(0.0f64, f64::max);
+        if g.is_finite() && best.is_none_or(|(b, _)| g > b) {
+            best = Some((g, w));
+        }
+    }
+    best
+}
+
 /// Fix the objective at (1 + slack)·(its optimum) and regularise (feasibility.md): stage 1
 /// maximises t with V ⪰ t·I, V ⪯ 10·max(λ_max(V*), 1)·I for every Lyapunov/weight
 /// variable V; stage 2 keeps V ⪰ ½t₁·I and minimises Σ‖X‖₂ of the gain numerators. The
@@ -428,6 +485,7 @@ pub(super) fn design(
     let mut L = None;
     let mut g2 = f64::NAN;
     let mut converged = false;
+    let mut unobserved_max = f64::NAN;
     for j in 1..=o.max_iterations {
         // Step 1: FE observer against K⁽ʲ⁻¹⁾, S⁽ʲ⁻¹⁾, R_known⁽ʲ⁻¹⁾ = V̄⁻¹.
         let Sinv = spd_inverse(&S, "S").map_err(ctx.model("P1"))?;
@@ -457,6 +515,22 @@ pub(super) fn design(
         Be.view_mut((0, n), (m, dm.q())).copy_from(&BpF);
         let R_known = spd_inverse(&Vbar, "V̄").map_err(ctx.model("P1"))?;
         let s1 = format!("P1 j={j}");
+        if let Some((g, w)) =
+            fe_coupling_unobserved_gain(&aug.Abar, &aug.Cbar, &Be, &Mhat_bar, &Vbar)
+        {
+            if g >= 1.0 {
+                return Err(ctx.unsupported(format!(
+                    "{s1}: (6.97) is infeasible whatever L, Q, R: it needs \
+                     ‖V̄^(j−1)^½B_e(sI − Ā + LC̄)⁻¹M̂̄‖∞ < 1 (bounded-real lemma; the R_known block \
+                     V̄^(j−1) is data), but the disturbances w with C̄(jωI − Ā)⁻¹M̂̄w = 0, which no \
+                     observer sees, reach V̄^½B_e e with gain {g:.4} at ω = {w:.3e} rad/s \
+                     (K^(j−1) from the previous FTC step has ‖K‖_F = {:.3e}, δ = {:.3e})",
+                    K.norm(),
+                    delta2.sqrt()
+                )));
+            }
+            unobserved_max = unobserved_max.max(g);
+        }
         let fe = fe_problem(&s1, &aug, &Be, &Mhat_bar, Some(&R_known), &Ce, &o, margin)
             .map_err(ctx.model(&s1))?;
         let opt1 = ctx.solve(&s1, &fe.problem)?;
@@ -503,6 +577,11 @@ pub(super) fn design(
             converged = true;
             break;
         }
+    }
+    if unobserved_max.is_finite() {
+        notes.push(format!(
+            "necessary condition of every P1 (6.97): unobserved-disturbance gain (fe_coupling_unobserved_gain) at most {unobserved_max:.4} < 1"
+        ));
     }
     if !converged {
         notes.push(format!(
@@ -573,4 +652,81 @@ pub(super) fn design(
         iterations,
         notes,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::lmi::testbed::SeededRng;
+    use plants::design::mat;
+    use plants::models::builtin;
+
+    #[test]
+    fn unobserved_gain_matches_the_closed_form() {
+        // A = diag(−a, −b), C = [1 0], M̂ = c·I, B_e = [0 −k], V̄ = v: the disturbance w₂ moves
+        // only x₂ ∈ ker C, so the bound is √v·k·c/|jω + b|, largest at the grid's ω = 10⁻³.
+        let (a, b, c, k, v) = (2.0, 0.5, 0.3, 4.0, 2.0);
+        let (g, w) = fe_coupling_unobserved_gain(
+            &mat(&[&[-a, 0.0], &[0.0, -b]]),
+            &mat(&[&[1.0, 0.0]]),
+            &mat(&[&[0.0, -k]]),
+            &(DMatrix::identity(2, 2) * c),
+            &mat(&[&[v]]),
+        )
+        .unwrap();
+        let expected = v.sqrt() * k * c / (1e-6 + b * b).sqrt();
+        assert!((g - expected).abs() < 1e-9 * expected, "{g} vs {expected}");
+        assert!((w - 1e-3).abs() < 1e-12, "ω = {w}");
+    }
+
+    #[test]
+    fn unobserved_gain_at_least_one_means_clarabel_finds_p1_infeasible() {
+        // Both directions on the aircraft's augmented model with random K (scaled) and
+        // R_known = V̄⁻¹ = I: whenever Clarabel solves P1 the bound is < 1 (it is a lower
+        // bound on what P1 needs), and whenever it is ≥ 1 Clarabel does not solve P1.
+        let dm = builtin("aircraft").unwrap().design_model();
+        let aug = Augmented::new(&dm, 2);
+        let (n, m, ne) = (dm.n(), dm.m(), aug.ne());
+        let M = dm.M.clone().unwrap();
+        let BpF = pinv(&dm.B) * &dm.F;
+        let mut rng = SeededRng::new(66);
+        let K0 = rng.normal_matrix(m, n);
+        let settings = crate::design::DesignOptions::default().settings();
+        let (mut solved, mut refused) = (0, 0);
+        for s in [0.01, 0.3, 3.0, 30.0] {
+            let mut Be = DMatrix::zeros(m, ne);
+            Be.view_mut((0, 0), (m, n)).copy_from(&(&K0 * -s));
+            Be.view_mut((0, n), (m, dm.q())).copy_from(&BpF);
+            let mut Mh = DMatrix::zeros(ne, M.ncols());
+            Mh.view_mut((0, 0), (n, M.ncols())).copy_from(&(&M * 0.05));
+            let Vbar = DMatrix::identity(m, m);
+            let (g, _) =
+                fe_coupling_unobserved_gain(&aug.Abar, &aug.Cbar, &Be, &Mh, &Vbar).unwrap();
+            let fe = fe_problem(
+                "P1 test",
+                &aug,
+                &Be,
+                &Mh,
+                Some(&Vbar),
+                &DMatrix::identity(ne, ne),
+                &DecouplingOptions::default(),
+                1e-7,
+            )
+            .unwrap();
+            let ok = fe.problem.solve(&settings).is_ok();
+            eprintln!("K scale {s}: bound {g:.4}, P1 solved: {ok}");
+            if ok {
+                assert!(g < 1.0, "K scale {s}: P1 solved but the bound is {g}");
+                solved += 1;
+            }
+            if g >= 1.0 {
+                assert!(!ok, "K scale {s}: bound {g} ≥ 1 but P1 solved");
+                refused += 1;
+            }
+        }
+        assert!(
+            solved > 0 && refused > 0,
+            "solved {solved}, refused {refused}"
+        );
+    }
 }
