@@ -1,7 +1,8 @@
 //! Chapters 5–7 strategies: design time beside cvxpy + Clarabel on the same exported
 //! problems, and the observer + controller step cost of their run-time loops.
 //!
-//! `FTC_PYTHON=.venv/bin/python cargo bench -p ftc-gateway --bench strategies_ch57`
+//! `cargo bench -p ftc-gateway --bench strategies_ch57` (Python: `FTC_PYTHON`, an absolute
+//! path since benches run in gateway/; default the repository's .venv/bin/python)
 //! Part 1 (plain timing, printed as a Markdown table): for each (plant, strategy), the
 //! median wall time of the whole Rust design over 5 runs (1 for n ≥ 16), the Rust time of
 //! its LMI solves alone (assembly + Clarabel), and `prob.solve` of cvxpy + Clarabel on the
@@ -303,7 +304,19 @@ fn design_table() {
                     .map(|r| r["CLARABEL"]["solve_time_s"].as_f64().unwrap_or(f64::NAN))
                     .sum()
             }
-            _ => f64::NAN,
+            Ok(o) => {
+                let err = String::from_utf8_lossy(&o.stderr);
+                println!(
+                    "cvxpy peer failed for {name} {s}: {}",
+                    err.lines().last().unwrap_or("")
+                );
+                f64::NAN
+            }
+            Err(e) => {
+                // cargo runs benches in gateway/: a relative FTC_PYTHON resolves there.
+                println!("cvxpy peer not started ({}): {e}", python.display());
+                f64::NAN
+            }
         };
         let row = format!(
             "| {name} | {s} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1}× |",
