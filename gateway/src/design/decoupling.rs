@@ -16,6 +16,12 @@
 //!   (digest claim 8): with ε₀ = eps its margin is 1e-16, which rounding cannot confirm
 //!   (measured: λ_max = +1.1e-15 with M = 0.05·A_p, N = I), so the margin used is
 //!   max(ε₀, 1e-9·λ_min(S⁻¹)).
+//! - **P1 is not always feasible.** Prop. 6.1 covers the single-R (6.87); (6.97) keeps
+//!   B_eᵀV̄⁽ʲ⁻¹⁾B_e as data (at j = 1, V̄⁽⁰⁾ = V₀ᵀV₀ = I), so it needs an observer with
+//!   ‖V̄^½B_e(sI − Ā + LC̄)⁻¹M̂̄‖∞ < 1. Before each P1 solve the design computes a certain
+//!   lower bound on that norm over all L ([`fe_coupling_unobserved_gain`]) and refuses by
+//!   name when it is ≥ 1 (measured: the earlier random family at 16/24 states, bounds
+//!   1.2–163 for all six seeds, where Clarabel reported AlmostPrimalInfeasible; docs/bench-strategies.md).
 //! - **Iteration records.** Each [`IterationRecord`] carries `gamma` = J_c⁽ʲ⁾, `change` =
 //!   σ⁽ʲ⁾ and `betas` = [γ₁⁽ʲ⁾, γ₂⁽ʲ⁾, trace(W⁽ʲ⁾ᵀW⁽ʲ⁾), trace(V̄⁽ʲ⁾)].
 //! - **Final pair.** The last L was designed against K⁽ʲ*⁻¹⁾ (digest §4.3); the composite
@@ -243,7 +249,8 @@ pub fn fe_problem(
 /// (jωI − Ā + LC̄)ξ = M̂̄w for every L: the observer does not see it, and
 /// `T_L(jω)w = V̄^{1/2}B_e(jωI − Ā)⁻¹M̂̄w`. So for every L,
 /// `‖T_L‖∞ ≥ σ_max(V̄^{1/2}B_e(jωI − Ā)⁻¹M̂̄·Π(ω))` with Π(ω) the orthogonal projector onto
-/// ker C̄(jωI − Ā)⁻¹M̂̄. This returns the largest value over a logarithmic grid of
+/// ker C̄(jωI − Ā)⁻¹M̂̄ (computed as I − G_y†G_y, singular values of G_y below 10⁻¹² of its
+/// norm counted as zero). This returns the largest value over a logarithmic grid of
 /// ω ∈ [10⁻³, 10³] rad/s (ω = 0 is an eigenvalue of Ā, the fault integrators); every grid
 /// value is a valid bound, so `bound ≥ 1` proves P1 infeasible whatever Q, Y, R and γ₂.
 /// (With M̂̄ = [M̂; 0; 0] and Ā's fault rows undriven, this is the gain from the
