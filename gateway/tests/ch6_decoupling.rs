@@ -191,9 +191,6 @@ fn random_plant(n: usize, seed: u64) -> DesignModel {
 
 #[test]
 fn every_chapter6_lmi_agrees_with_cvxpy_clarabel() {
-    let dir = common::scratch("ch6-peer");
-    let mut cases = Vec::new();
-    let mut files = Vec::new();
     let mut designs = vec![(
         "aircraft".to_string(),
         designed("aircraft", Strategy::RobustDecoupling),
@@ -219,55 +216,25 @@ fn every_chapter6_lmi_agrees_with_cvxpy_clarabel() {
         }
         assert!(done, "no seeded random {n}-state plant was designable");
     }
+    // Optima on the boundary of a Lyapunov cone (positivity slack ≈ 0) stop at different
+    // points along the unbounded direction: 2e-2, as tests/strategy_peer.rs. The
+    // regularisation stages (flat optima that only condition the gains) at 1e-1.
+    let mut peer = common::PeerCheck::new("ch6-peer");
     for (label, d) in &designs {
-        for (i, sp) in d.problems.iter().enumerate().take(9) {
-            let name = format!("{label}-{i:02}");
-            let path = dir.join(format!("{name}.json"));
-            std::fs::write(&path, sp.problem.to_json()).unwrap();
-            files.push(path);
-            // Optima on the boundary of a Lyapunov cone (positivity slack ≈ 0) stop at
-            // different points along the unbounded direction: 2e-2, as tests/strategy_peer.rs.
-            // The regularisation stages (flat optima that only condition the gains) at 1e-1.
-            let tol = if sp.step.contains("regularised") {
+        peer.design(label, d, 9, |sp| {
+            if sp.step.contains("regularised") {
                 1e-1
             } else if sp.positivity_slack < 1e-5 {
                 2e-2
             } else {
                 1e-4
-            };
-            cases.push((name, sp.objective, tol));
-        }
+            }
+        });
     }
-    let out = dir.join("result.json");
-    let mut args: Vec<&Path> = vec![
-        Path::new("--solvers"),
-        Path::new("CLARABEL"),
-        Path::new("--out"),
-        &out,
-    ];
-    args.extend(files.iter().map(|p| p.as_path()));
-    common::run_peer("solve_lmi.py", &args);
-    let res: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    let mut failures = Vec::new();
-    let mut tight = 0;
-    for (name, ours, tol) in &cases {
-        let r = &res[name]["CLARABEL"];
-        let Some(peer) = r["objective"].as_f64() else {
-            panic!("{name}: cvxpy/CLARABEL did not solve it ({})", r["status"]);
-        };
-        let e = common::rel(*ours, peer);
-        tight += (*tol < 1e-3) as usize;
-        if e >= *tol {
-            failures.push(format!(
-                "{name}: Rust {ours} vs cvxpy {peer} (rel {e:.2e}, tol {tol:.0e})"
-            ));
-        }
-    }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    let r = peer.run();
     eprintln!(
-        "{} chapter 6 LMIs agree with cvxpy ({tight} at 1e-4)",
-        cases.len()
+        "{} chapter 6 LMIs agree with cvxpy ({} at 1e-4, worst {:.2e} at {})",
+        r.checked, r.tight, r.worst_tight.0, r.worst_tight.1
     );
 }
 
