@@ -49,8 +49,16 @@ fn main() {
         serde_json::to_string(&dm).unwrap(),
     )
     .unwrap();
-    let mut opts = DesignOptions::default();
-    opts.iterative.max_iterations = 3;
+    // OPTIONS=file.toml: design options (e.g. `[solver] kkt = "faer"`), else the defaults
+    // with the iterative strategy capped at 3 iterations.
+    let mut opts = match std::env::var("OPTIONS") {
+        Ok(p) => ftc_gateway::app::design_cmd::load_options(Some(std::path::Path::new(&p)))
+            .unwrap(),
+        Err(_) => DesignOptions::default(),
+    };
+    if std::env::var_os("OPTIONS").is_none() {
+        opts.iterative.max_iterations = 3;
+    }
     let reps: usize = std::env::var("REPS").map_or(1, |s| s.parse().unwrap());
     for _ in 1..reps {
         let t0 = Instant::now();

@@ -16,11 +16,13 @@
 //! [solver]
 //! tolerance = 1e-8
 //! max_iterations = 200
+//! kkt = "auto"                  # Clarabel's KKT back end: "auto", "qdldl" or "faer"
+//! threads = 1                   # solver threads (faer only; 0 lets Clarabel choose)
 //! ```
 #![allow(non_snake_case)]
 
 use super::lmis::IdentityPlacement;
-use crate::lmi::SolverSettings;
+use crate::lmi::{DirectSolveMethod, SolverSettings};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
@@ -230,6 +232,14 @@ pub struct SolverOptions {
     /// Interior-point iteration cap.
     #[serde(default = "default_ipm_iterations")]
     pub max_iterations: u32,
+    /// KKT back end (`auto`: QDLDL for small problems, faer from
+    /// [`crate::lmi::AUTO_FAER_ROWS`] conic rows).
+    #[serde(default = "default_kkt")]
+    pub kkt: DirectSolveMethod,
+    /// Solver threads (used by faer; 0 lets Clarabel choose). 1, the default, makes
+    /// iteration counts identical from run to run.
+    #[serde(default = "default_threads")]
+    pub threads: u32,
 }
 
 impl Default for SolverOptions {
@@ -237,8 +247,17 @@ impl Default for SolverOptions {
         SolverOptions {
             tolerance: default_tol(),
             max_iterations: default_ipm_iterations(),
+            kkt: default_kkt(),
+            threads: default_threads(),
         }
     }
+}
+
+fn default_kkt() -> DirectSolveMethod {
+    DirectSolveMethod::Auto
+}
+fn default_threads() -> u32 {
+    1
 }
 
 fn default_tol() -> f64 {
@@ -314,6 +333,8 @@ impl DesignOptions {
             tol_gap_rel: self.solver.tolerance,
             tol_feas: self.solver.tolerance,
             max_iter: self.solver.max_iterations,
+            direct_solve_method: self.solver.kkt,
+            max_threads: self.solver.threads,
             ..SolverSettings::default()
         }
     }
@@ -422,6 +443,15 @@ impl DesignOptions {
                 format!("must lie in (0, 1e-2), got {}", self.solver.tolerance),
             );
         }
+        if self.solver.threads > 256 {
+            return err(
+                "solver.threads",
+                format!(
+                    "must be 0 (the solver chooses) to 256, got {}",
+                    self.solver.threads
+                ),
+            );
+        }
         for (k, v) in [
             ("Cx", &self.Cx),
             ("Ce", &self.Ce),
@@ -510,5 +540,28 @@ impl DesignOptions {
             h = h.wrapping_mul(0x0000_0100_0000_01B3);
         }
         format!("{h:016x}")
+    }
+}
+
+#[cfg(test)]
+mod solver_option_tests {
+    use super::*;
+
+    #[test]
+    fn solver_back_end_and_threads_reach_the_settings() {
+        let o: DesignOptions = toml::from_str("[solver]\nkkt = \"faer\"\nthreads = 2\n").unwrap();
+        o.validate().unwrap();
+        let s = o.settings();
+        assert_eq!(s.direct_solve_method, DirectSolveMethod::Faer);
+        assert_eq!(s.max_threads, 2);
+        // defaults: Auto, one thread (reproducible iteration counts)
+        let d = DesignOptions::default().settings();
+        assert_eq!(d.direct_solve_method, DirectSolveMethod::Auto);
+        assert_eq!(d.max_threads, 1);
+        // an unknown back end is a parse error naming the value
+        let e = toml::from_str::<DesignOptions>("[solver]\nkkt = \"mkl\"\n").unwrap_err();
+        assert!(e.to_string().contains("mkl"), "{e}");
+        let o: DesignOptions = toml::from_str("[solver]\nthreads = 1000\n").unwrap();
+        assert_eq!(o.validate().unwrap_err().key, "solver.threads");
     }
 }
