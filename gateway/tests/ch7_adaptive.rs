@@ -607,6 +607,15 @@ fn random_plant(n: usize, general: bool, seed: u64) -> DesignModel {
     dm
 }
 
+/// λ_max(P)/λ_min(P) of Theorem 7.2's P at the solution (from the report of P ⪰ I, whose
+/// matrix is P − I); `None` for the other problems.
+fn p_condition(sp: &ftc_gateway::design::SolvedProblem) -> Option<f64> {
+    sp.constraints
+        .iter()
+        .find(|c| c.name == "P ⪰ I")
+        .map(|c| (1.0 + c.scale) / (1.0 + c.min_eigenvalue))
+}
+
 #[test]
 fn every_chapter7_lmi_agrees_with_cvxpy_clarabel() {
     let mut designs = vec![
@@ -624,9 +633,8 @@ fn every_chapter7_lmi_agrees_with_cvxpy_clarabel() {
         "dc-motor-strip".into(),
         designed_with("dc-motor-tracking", Strategy::AdaptiveDecoupling, &o),
     ));
-    // 4 and 8 states (12 states agreed only to 1e-3: Clarabel stops Rust-side at a slightly
-    // higher ‖M‖ — the same conic-form question as the design bench of issue 3).
-    for n in [4usize, 8] {
+    // 4, 8 and 12 states (the 12-state Theorem 7.2 problems are the flat class below).
+    for n in [4usize, 8, 12] {
         for general in [false, true] {
             let mut found = false;
             for seed in 0..30u64 {
@@ -647,14 +655,58 @@ fn every_chapter7_lmi_agrees_with_cvxpy_clarabel() {
     }
     // Theorem 7.2 and the state-feedback fallback's min-γ (2.27) with its pole strip at
     // 1e-4; the regularisation stages of the latter (flat optima that only condition the
-    // gain) at 1e-1, as tests/strategy_peer.rs.
+    // gain) at 1e-1, as tests/strategy_peer.rs. Theorem 7.2 with cond(P) > 1e4 at 5e-3:
+    // there min ‖M‖ under P ⪰ I is not attained at a finite P — it still decreases as
+    // λ_max(P) grows, and each solver stops where the conditioning gives out (measured on
+    // random12s, cvxpy with P ⪯ cap·I added: ‖M‖ 10.749 / 10.494 / 10.415 at cap 1e3 / 1e4 /
+    // 3e4, 10.388–10.400 uncapped at λ_max(P) ≈ 5e4 with CLARABEL-faer, Rust-faer (both
+    // AlmostSolved, 102/103 iterations) and Rust-QDLDL (Solved, 49 iterations); at 8 states,
+    // cond(P) ≤ 7e3, the same sweep moves ‖M‖ by 2e-5 above cap 3e3). For that class both
+    // points must also be feasible relative to the problem's scale.
+    const FLAT_CONDITION: f64 = 1e4;
+    let mut flat = Vec::new();
     let mut peer = common::PeerCheck::new("ch7-peer");
     for (label, d) in &designs {
-        peer.design(label, d, usize::MAX, common::min_gamma_tol);
+        for (i, sp) in d.problems.iter().enumerate() {
+            if p_condition(sp).is_some_and(|k| k > FLAT_CONDITION) {
+                assert!(
+                    label.starts_with("random"),
+                    "{label}: a book plant's Theorem 7.2 P has cond {:?}",
+                    p_condition(sp)
+                );
+                flat.push((format!("{label}-{i:02}"), sp));
+            }
+        }
+        peer.design(label, d, usize::MAX, |sp| match p_condition(sp) {
+            Some(k) if k > FLAT_CONDITION => 5e-3,
+            _ => common::min_gamma_tol(sp),
+        });
     }
     let r = peer.run();
+    for (name, sp) in &flat {
+        let scale = sp.constraints.iter().map(|c| c.scale).fold(1.0, f64::max);
+        let ours = sp
+            .constraints
+            .iter()
+            .map(|c| c.slack)
+            .fold(f64::INFINITY, f64::min);
+        let theirs = r.results[name]["CLARABEL"]["min_slack"].as_f64().unwrap();
+        eprintln!(
+            "{name} (cond(P) {:.2e}): min slack / scale Rust {:.1e}, cvxpy {:.1e}",
+            p_condition(sp).unwrap(),
+            ours / scale,
+            theirs / scale
+        );
+        assert!(
+            ours >= -1e-7 * scale && theirs >= -1e-7 * scale,
+            "{name}: a point violates the constraints by more than 1e-7 of the scale {scale:.2e} (Rust {ours:.2e}, cvxpy {theirs:.2e})"
+        );
+    }
     eprintln!(
-        "{} Theorem 7.2 problems agree with cvxpy (worst rel {:.2e} at {})",
-        r.checked, r.worst_tight.0, r.worst_tight.1
+        "{} problems agree with cvxpy, {} of them Theorem 7.2 with cond(P) > {FLAT_CONDITION:.0e} (worst rel at 1e-4: {:.2e} at {})",
+        r.checked,
+        flat.len(),
+        r.worst_tight.0,
+        r.worst_tight.1
     );
 }

@@ -195,6 +195,9 @@ pub struct SolvedProblem {
     /// at the solution: ≈ 0 means the optimum lies on the boundary, i.e. the strict
     /// problem's infimum is not attained (min-γ syntheses that need unbounded gain).
     pub positivity_slack: f64,
+    /// Every constraint evaluated at the solution (the solve's reports), e.g. for the scale
+    /// of a normalised Lyapunov variable (λ_max(P) − 1 of P ⪰ I).
+    pub constraints: Vec<crate::lmi::ConstraintReport>,
 }
 
 /// A solve, in the report.
@@ -413,6 +416,7 @@ impl Ctx<'_> {
                 .filter(|c| c.kind == crate::lmi::ConstraintKind::PositiveDefinite)
                 .map(|c| c.slack)
                 .fold(f64::INFINITY, f64::min),
+            constraints: sol.constraints.clone(),
         });
     }
 

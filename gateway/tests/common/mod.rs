@@ -102,6 +102,8 @@ pub(crate) struct PeerReport {
     pub tight: usize,
     /// The largest relative difference among the tight ones, and where.
     pub worst_tight: (f64, String),
+    /// The peer's result file (per problem and solver: status, objective, x, min_slack).
+    pub results: serde_json::Value,
 }
 
 impl PeerCheck {
@@ -165,6 +167,7 @@ impl PeerCheck {
             checked: 0,
             tight: 0,
             worst_tight: (0.0, String::new()),
+            results: serde_json::Value::Null,
         };
         for c in &self.cases {
             let r = &res[&c.name]["CLARABEL"];
@@ -199,6 +202,7 @@ impl PeerCheck {
             report.checked += 1;
         }
         assert!(failures.is_empty(), "{}", failures.join("\n"));
+        report.results = res;
         report
     }
 }
