@@ -661,7 +661,7 @@ fn every_chapter7_lmi_agrees_with_cvxpy_clarabel() {
     // random12s, cvxpy with P ⪯ cap·I added: ‖M‖ 10.749 / 10.494 / 10.415 at cap 1e3 / 1e4 /
     // 3e4, 10.388–10.400 uncapped at λ_max(P) ≈ 5e4 with CLARABEL-faer, Rust-faer (both
     // AlmostSolved, 102/103 iterations) and Rust-QDLDL (Solved, 49 iterations); at 8 states,
-    // cond(P) ≤ 7e3, the same sweep moves ‖M‖ by 2e-5 above cap 3e3). For that class both
+    // cond(P) ≤ 7e3, the same sweep moves ‖M‖ by 7e-5 above cap 3e3). For that class both
     // points must also be feasible relative to the problem's scale.
     const FLAT_CONDITION: f64 = 1e4;
     let mut flat = Vec::new();
