@@ -322,6 +322,141 @@ fn observer_level(ctx: &mut Ctx<'_>, d: &IterationData<'_>, P0: &DMatrix<f64>, g
     }
 }
 
+/// P1 (4.31) regularised: the observer step's Σβ optimum leaves the ASUIO gains unbounded
+/// (motivating example: H up to 1.5e3, L up to 4.8e5, an observer pole at −2.6e5 rad/s),
+/// the same phenomenon as the min-γ syntheses, so the feasibility.md recipe is applied to it
+/// with Σβ in the role of γ: Σβ ≤ (1 + slack)·Σβ* (Σβ* from `opt`), then
+/// 1. maximise λ_min(Q) subject to Q ⪯ 10·max(λ_max(Q*), 1)·I;
+/// 2. keep Q ⪰ ½t₁·I and minimise ‖X‖ + ‖Y‖, so ‖H‖ = ‖Q⁻¹X‖ ≤ 2‖X‖/t₁ and
+///    ‖L₁‖ = ‖Q⁻¹Y‖ ≤ 2‖Y‖/t₁ are as small as the bound allows.
+///
+/// Prop. 2 does not use the optimality of Σβ: P2 at iteration j is feasible at
+/// (M = 0, P⁽ʲ⁻¹⁾, γ⁽ʲ⁻¹⁾) for *any* point (Q, X, Y, Λ) feasible for P1 (P1 is (4.31) at
+/// exactly those values), so γ⁽ʲ⁾ ≤ γ⁽ʲ⁻¹⁾ holds for the regularised point, which meets
+/// every constraint of P1 (the stages only add constraints). Likewise P1 of iteration
+/// j + 1 accepts the (Q, X, Y, Λ) of iteration j, since with K_known + M⁽ʲ⁾P⁽ʲ⁾⁻¹ and M = 0
+/// (4.31) is the matrix P2 made negative definite. A stage that fails or returns a point
+/// violating a constraint is dropped (the previous point is kept, with a note), as in
+/// [`Ctx::regularised_at`].
+fn regularised_p1(
+    ctx: &mut Ctx<'_>,
+    step: &str,
+    p1: &lmis::IterativeObserverStep,
+    opt: &Solution,
+) -> Result<Solution, DesignError> {
+    let sum = |p1: &lmis::IterativeObserverStep| {
+        p1.betas
+            .iter()
+            .skip(1)
+            .fold(p1.betas[0].expr(), |acc, b| acc + b.expr())
+    };
+    let mut s_opt = 0.0;
+    for b in &p1.betas {
+        s_opt += opt.scalar(*b).map_err(ctx.model(step))?;
+    }
+    let target = (1.0 + ctx.opts.slack()) * s_opt;
+    let q_star = opt.matrix(p1.Q).map_err(ctx.model(step))?;
+    let cap = 10.0 * q_star.symmetric_eigenvalues().max().max(1.0);
+    let k = p1.Q.rows();
+    let strategy = ctx.strategy.name().to_string();
+    let model = |e: LmiError| DesignError::Model {
+        strategy: strategy.clone(),
+        step: format!("{step} (regularised)"),
+        cause: e,
+    };
+    let mut capped = p1.problem.clone();
+    capped.set_name(&format!("{} (regularised)", p1.problem.name()));
+    capped
+        .add_scalar_inequality(
+            "Σβ ≤ (1 + slack)·Σβ*",
+            crate::lmi::FAMILY_REGULARISATION,
+            sum(p1),
+            crate::lmi::Inequality::LessEq,
+            target,
+        )
+        .map_err(model)?;
+    capped
+        .add_positive_semidefinite(
+            "Q ⪯ cap·I",
+            crate::lmi::FAMILY_REGULARISATION,
+            Expr::from(DMatrix::identity(k, k) * cap) - p1.Q.expr(),
+        )
+        .map_err(model)?;
+    let mut s1 = capped.clone();
+    let t = s1.scalar("regularisation t").map_err(model)?;
+    s1.add_positive_semidefinite(
+        "Q ⪰ t·I",
+        crate::lmi::FAMILY_REGULARISATION,
+        p1.Q.expr() - t.times_identity(k),
+    )
+    .map_err(model)?;
+    s1.maximize(t).map_err(model)?;
+    let stage1 = match s1.solve(&ctx.settings) {
+        Ok(s) if usable_stage(&s) => s,
+        Ok(s) => {
+            ctx.notes.push(format!(
+                "{step}: regularisation stage 1 returned {:?} with a constraint violated (min slack {:.3e}); using the min-Σβ solution",
+                s.quality,
+                s.min_slack()
+            ));
+            return Ok(opt.clone());
+        }
+        Err(e) => {
+            ctx.notes.push(format!(
+                "{step}: regularisation stage 1 failed ({e}); using the min-Σβ solution"
+            ));
+            return Ok(opt.clone());
+        }
+    };
+    ctx.record(&format!("{step} (regularised, stage 1)"), &s1, &stage1);
+    let t1 = stage1.scalar(t).map_err(model)?;
+    let mut s2 = capped;
+    s2.add_positive_semidefinite(
+        "Q ⪰ ½t₁·I",
+        crate::lmi::FAMILY_REGULARISATION,
+        p1.Q.expr() - Expr::from(DMatrix::identity(k, k) * (0.5 * t1)),
+    )
+    .map_err(model)?;
+    let mut norm_terms = Vec::new();
+    for (name, v) in [("X", p1.X), ("Y", p1.Y)] {
+        let tv = s2
+            .scalar(&format!("regularisation t_{name}"))
+            .map_err(model)?;
+        let m = crate::lmi::BlockMatrix::new(2)
+            .block(0, 0, tv.times_identity(v.rows()))
+            .block(0, 1, v)
+            .block(1, 1, tv.times_identity(v.cols()));
+        s2.add_positive_semidefinite(
+            &format!("‖{name}‖ ≤ t_{name}"),
+            crate::lmi::FAMILY_REGULARISATION,
+            m,
+        )
+        .map_err(model)?;
+        norm_terms.push(tv);
+    }
+    s2.minimize(norm_terms[0].expr() + norm_terms[1].expr())
+        .map_err(model)?;
+    match s2.solve(&ctx.settings) {
+        Ok(s) if usable_stage(&s) => {
+            ctx.record(&format!("{step} (regularised, stage 2)"), &s2, &s);
+            Ok(s)
+        }
+        Ok(s) => {
+            ctx.notes.push(format!(
+                "{step}: regularisation stage 2 returned {:?} with a constraint violated (min slack {:.3e}); using stage 1",
+                s.quality,
+                s.min_slack()
+            ));
+            Ok(stage1)
+        }
+        Err(e) => {
+            ctx.notes.push(format!(
+                "{step}: regularisation stage 2 failed ({e}); using stage 1"
+            ));
+            Ok(stage1)
+        }
+    }
+}
 /// Whether P1 (4.31) of the first iteration is solvable with this baseline (exported first).
 fn p1_feasible(
     ctx: &mut Ctx<'_>,
@@ -1391,7 +1526,8 @@ pub fn design_with(
                 };
                 let s1 = format!("P1 j={j}");
                 let p1 = lmis::iterative_observer_step(&d, &P, g_prev).map_err(ctx.model(&s1))?;
-                let sol1 = ctx.solve(&s1, &p1.problem)?;
+                let opt1 = ctx.solve(&s1, &p1.problem)?;
+                let sol1 = regularised_p1(&mut ctx, &s1, &p1, &opt1)?;
                 let Q = sol1.matrix(p1.Q).map_err(ctx.model(&s1))?;
                 let X = sol1.matrix(p1.X).map_err(ctx.model(&s1))?;
                 let Y = sol1.matrix(p1.Y).map_err(ctx.model(&s1))?;
