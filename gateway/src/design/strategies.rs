@@ -337,13 +337,13 @@ fn observer_level(ctx: &mut Ctx<'_>, d: &IterationData<'_>, P0: &DMatrix<f64>, g
 /// j + 1 accepts the (Q, X, Y, Λ) of iteration j, since with K_known + M⁽ʲ⁾P⁽ʲ⁾⁻¹ and M = 0
 /// (4.31) is the matrix P2 made negative definite. A stage that fails or returns a point
 /// violating a constraint is dropped (the previous point is kept, with a note), as in
-/// [`Ctx::regularised_at`].
+/// [`Ctx::regularised_at`]; `None` when stage 1 already fails (the min-Σβ point stays).
 fn regularised_p1(
     ctx: &mut Ctx<'_>,
     step: &str,
     p1: &lmis::IterativeObserverStep,
     opt: &Solution,
-) -> Result<Solution, DesignError> {
+) -> Result<Option<Solution>, DesignError> {
     let sum = |p1: &lmis::IterativeObserverStep| {
         p1.betas
             .iter()
@@ -399,13 +399,13 @@ fn regularised_p1(
                 s.quality,
                 s.min_slack()
             ));
-            return Ok(opt.clone());
+            return Ok(None);
         }
         Err(e) => {
             ctx.notes.push(format!(
                 "{step}: regularisation stage 1 failed ({e}); using the min-Σβ solution"
             ));
-            return Ok(opt.clone());
+            return Ok(None);
         }
     };
     ctx.record(&format!("{step} (regularised, stage 1)"), &s1, &stage1);
@@ -439,7 +439,7 @@ fn regularised_p1(
     match s2.solve(&ctx.settings) {
         Ok(s) if usable_stage(&s) => {
             ctx.record(&format!("{step} (regularised, stage 2)"), &s2, &s);
-            Ok(s)
+            Ok(Some(s))
         }
         Ok(s) => {
             ctx.notes.push(format!(
@@ -447,16 +447,98 @@ fn regularised_p1(
                 s.quality,
                 s.min_slack()
             ));
-            Ok(stage1)
+            Ok(Some(stage1))
         }
         Err(e) => {
             ctx.notes.push(format!(
                 "{step}: regularisation stage 2 failed ({e}); using stage 1"
             ));
-            Ok(stage1)
+            Ok(Some(stage1))
         }
     }
 }
+/// The min-Σβ point of the last P1 is regularised ([`regularised_p1`]) when
+/// λ_min(Q)/λ_max(Q) is below this: the optimum then lies on the boundary of Q ≻ 0 and the
+/// observer gains Q⁻¹X, Q⁻¹Y are unbounded (measured: 5e-11 on the motivating example, gains
+/// up to 3e7; 1.1e-3 on the aircraft, gains ≈ 10).
+const P1_NEAR_SINGULAR: f64 = 1e-6;
+
+/// P2 of iteration j redone with the regularised P1 point (`reg`, solved at K_known =
+/// `d.K_known`, P⁽ʲ⁻¹⁾ and γ⁽ʲ⁻¹⁾ = `g_prev`): returns the controller K, the γ it is designed
+/// to and the observer's (Q, X, Y). By Prop. 2 (M = 0, P⁽ʲ⁻¹⁾, γ⁽ʲ⁻¹⁾) is feasible for this
+/// P2, so γ ≤ γ⁽ʲ⁻¹⁾, i.e. at most the last |Δγ| above the min-Σβ path's γ⁽ʲ⁾. If the solver
+/// fails or returns a larger γ, K_known itself is kept: (4.31) holds at M = 0 with γ⁽ʲ⁻¹⁾
+/// because `reg` is feasible for P1.
+#[allow(clippy::type_complexity)]
+fn controller_after_regularised_p1(
+    ctx: &mut Ctx<'_>,
+    notes: &mut Vec<String>,
+    d: &IterationData<'_>,
+    p1: &lmis::IterativeObserverStep,
+    reg: &Solution,
+    g_prev: f64,
+    j: usize,
+) -> Result<
+    (
+        DMatrix<f64>,
+        f64,
+        (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>),
+    ),
+    DesignError,
+> {
+    let s1 = format!("P1 j={j} (regularised)");
+    let Q = reg.matrix(p1.Q).map_err(ctx.model(&s1))?;
+    let X = reg.matrix(p1.X).map_err(ctx.model(&s1))?;
+    let Y = reg.matrix(p1.Y).map_err(ctx.model(&s1))?;
+    let mut b = [0.0; 5];
+    for (bi, v) in b.iter_mut().zip(&p1.betas) {
+        *bi = reg.scalar(*v).map_err(ctx.model(&s1))?;
+    }
+    let s2 = format!("P2 j={j} (after the regularised P1)");
+    let p2 = lmis::iterative_controller_step(d, &Q, &X, &Y, b).map_err(ctx.model(&s2))?;
+    ctx.export(&s2, &p2.problem);
+    let kept = |why: String, notes: &mut Vec<String>| {
+        notes.push(format!(
+            "{s2}: {why}; kept K_known of iteration {} with γ = {g_prev:.6} ((4.31) holds there at M = 0)",
+            j.saturating_sub(1)
+        ));
+    };
+    match p2.problem.solve(&ctx.settings) {
+        Ok(sol2) => {
+            ctx.record(&s2, &p2.problem, &sol2);
+            let g = sol2.scalar(p2.gamma).map_err(ctx.model(&s2))?;
+            if g <= g_prev {
+                let Pj = sol2.matrix(p2.P).map_err(ctx.model(&s2))?;
+                let Mj = sol2.matrix(p2.M).map_err(ctx.model(&s2))?;
+                let Pinv = Pj
+                    .try_inverse()
+                    .ok_or_else(|| ctx.model(&s2)(LmiError::Invalid("P singular".into())))?;
+                notes.push(format!(
+                    "observer from P1 of iteration {j} regularised (Σβ ≤ (1 + slack)·Σβ*, then max λ_min(Q), min ‖X‖ + ‖Y‖); its P2 gives γ = {g:.6} (≤ γ⁽ʲ⁻¹⁾ = {g_prev:.6})"
+                ));
+                return Ok((d.K_known + Mj * Pinv, g, (Q, X, Y)));
+            }
+            kept(
+                format!("returned γ = {g:.6} > γ⁽ʲ⁻¹⁾ ({})", sol2.info.status),
+                notes,
+            );
+        }
+        Err(
+            e @ (SolveError::NumericalInaccuracy { .. }
+            | SolveError::IterationLimit { .. }
+            | SolveError::Infeasible { .. }),
+        ) => kept(format!("failed ({e})"), notes),
+        Err(e) => {
+            return Err(DesignError::Solve {
+                strategy: ctx.strategy.name().into(),
+                step: s2,
+                cause: Box::new(e),
+            })
+        }
+    }
+    Ok((d.K_known.clone(), g_prev, (Q, X, Y)))
+}
+
 /// Whether P1 (4.31) of the first iteration is solvable with this baseline (exported first).
 fn p1_feasible(
     ctx: &mut Ctx<'_>,
@@ -1509,6 +1591,9 @@ pub fn design_with(
             let mut g_prev = ctrl.gamma;
             let io = &opts.iterative;
             let mut last = None;
+            // The last P1 with the data it was solved at (K_known, P, γ), for the observer
+            // regularisation after the loop.
+            let mut last_p1 = None;
             let unc = ctx.unc.clone();
             for j in 1..=io.max_iterations {
                 let d = IterationData {
@@ -1526,8 +1611,8 @@ pub fn design_with(
                 };
                 let s1 = format!("P1 j={j}");
                 let p1 = lmis::iterative_observer_step(&d, &P, g_prev).map_err(ctx.model(&s1))?;
-                let opt1 = ctx.solve(&s1, &p1.problem)?;
-                let sol1 = regularised_p1(&mut ctx, &s1, &p1, &opt1)?;
+                let sol1 = ctx.solve(&s1, &p1.problem)?;
+                last_p1 = Some((j, p1.clone(), sol1.clone(), K_known.clone(), g_prev));
                 let Q = sol1.matrix(p1.Q).map_err(ctx.model(&s1))?;
                 let X = sol1.matrix(p1.X).map_err(ctx.model(&s1))?;
                 let Y = sol1.matrix(p1.Y).map_err(ctx.model(&s1))?;
@@ -1610,8 +1695,49 @@ pub fn design_with(
                     io.max_iterations, io.epsilon
                 ));
             }
-            gamma.insert("iterative".to_string(), g_prev);
             gamma_optimal.insert("iterative".to_string(), g_prev);
+            // The observer gains come from the last P1 only. When its min-Σβ point has a
+            // near-singular Q (the optimum on the boundary of Q ≻ 0, where H = Q⁻¹X and
+            // L₁ = Q⁻¹Y blow up), regularise it and redo its P2 with the regularised point.
+            // Algorithm 4.1 itself runs on the min-Σβ points: regularising every P1 stalled
+            // the aircraft at γ = 5.759 after 6 iterations (2.627 without) and left its FE
+            // RMSE on aircraft-ch3 at 0.078 (sequential 0.039); regularising only the last,
+            // well-conditioned aircraft P1 (λ_min/λ_max(Q*) = 1.1e-3) slowed its observer
+            // and gave 0.072. The motivating example's last P1 has λ_min/λ_max = 5e-11.
+            let (jl, p1l, opt1l, Kl, gl) = last_p1.expect("at least one iteration");
+            let sl = format!("P1 j={jl}");
+            let q_eig = opt1l
+                .matrix(p1l.Q)
+                .map_err(ctx.model(&sl))?
+                .symmetric_eigenvalues();
+            let q_ratio = q_eig.min() / q_eig.max();
+            let reg = if q_ratio < P1_NEAR_SINGULAR {
+                notes.push(format!("P1 of iteration {jl}: λ_min/λ_max(Q) = {q_ratio:.3e} < {P1_NEAR_SINGULAR:e} at the min-Σβ point (unbounded observer gains); regularised"));
+                regularised_p1(&mut ctx, &sl, &p1l, &opt1l)?
+            } else {
+                None
+            };
+            if let Some(reg) = reg {
+                let d = IterationData {
+                    A: &dm.A,
+                    B: &dm.B,
+                    F: &dm.F,
+                    aug: &aug,
+                    unc: unc.as_ref(),
+                    K_known: &Kl,
+                    Cx: &Cx,
+                    Ce: &Ce,
+                    placement: io.identity_placement,
+                    margin: opts.margin(),
+                    region: opts.observer_region(),
+                };
+                let (Kr, gr, qxy) =
+                    controller_after_regularised_p1(&mut ctx, &mut notes, &d, &p1l, &reg, gl, jl)?;
+                K_known = Kr;
+                g_prev = gr;
+                last = Some(qxy);
+            }
+            gamma.insert("iterative".to_string(), g_prev);
             let (Q, X, Y) = last.expect("at least one iteration");
             let Qlu = Q.lu();
             let H = Qlu
