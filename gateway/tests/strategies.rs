@@ -307,3 +307,62 @@ fn gains_for_another_plant_are_refused() {
     let e = FtcLoop::new(&d.gains, &other.design_model(), other.spec(), 1e-4).unwrap_err();
     assert!(e.to_string().contains("fingerprint"), "{e}");
 }
+
+#[test]
+fn motivating_iterative_gains_are_bounded_and_run_sampled() {
+    // The min-Σβ point of the last P1 has a near-singular Q (λ_min/λ_max ≈ 5e-11), so
+    // H = Q⁻¹X, L₁ = Q⁻¹Y were unbounded (observer pole ≈ −2.6e5, sampled spectral radius
+    // 756 at dt = 1e-4 s). The design regularises that P1 and redoes its P2 (γ ≤ γ⁽ʲ⁻¹⁾,
+    // Prop. 2). Measured (2026-12-13): |H| ≤ 7.9, |L| ≤ 446, observer poles −18.1 ± j·,
+    // −0.27, −0.03; ΔA = 0.018 A: FE RMSE 0.040 (sequential 0.027), max |x1| 0.82
+    // (sequential 0.23).
+    let it = designed("motivating", Strategy::Iterative);
+    let r = &it.report;
+    assert!(
+        r.notes.iter().any(|n| n.contains("regularised")),
+        "{:?}",
+        r.notes
+    );
+    // The returned gains satisfy γ ≤ the γ of the iterate the last P1 was solved at.
+    let last = r.iterations.last().unwrap();
+    assert!(r.gamma["iterative"] <= last.gamma + last.change + 1e-9);
+    let max_abs = |rows: &ftc_gateway::gains::Rows| {
+        rows.0.iter().flatten().fold(0.0_f64, |m, v| m.max(v.abs()))
+    };
+    let (h, l) = (max_abs(&it.gains.observer.H), max_abs(&it.gains.observer.L));
+    assert!(h < 1e2 && l < 1e4, "|H| = {h}, |L| = {l}");
+    let fastest = r.eigenvalues["observer"]
+        .iter()
+        .fold(0.0_f64, |m, e| m.min(e[0]));
+    assert!(fastest > -1e3, "fastest observer pole {fastest}");
+    let seq = designed("motivating", Strategy::Sequential);
+    for name in ["motivating-nominal.toml", "motivating-uncertain.toml"] {
+        let (sum, fe, _) = run(name, &it);
+        let (s_sum, s_fe, _) = run(name, &seq);
+        assert!(sum.finite && s_sum.finite, "{name}");
+        assert!(
+            sum.max_abs_state["x1"] < 1.0,
+            "{name}: {:?}",
+            sum.max_abs_state
+        );
+        assert!(fe < 0.05, "{name}: iterative FE RMSE {fe}");
+        // γ = 160 against the sequential 46: a worse estimator, within 2× (measured 1.3–1.5×).
+        assert!(
+            fe < 2.0 * s_fe,
+            "{name}: iterative {fe} vs sequential {s_fe}"
+        );
+    }
+    // motivating-ch3 (ΔA = 0.1 A, i.e. 𝓕 = I): the sampled loop is accepted; that its
+    // continuous-time composite loop is unstable there (for the sequential design too) is
+    // the certificate's robust sample, docs/benchmarks.md.
+    let s = scenario("motivating-ch3.toml");
+    assert!(FtcLoop::new(
+        &it.gains,
+        &s.design_model(),
+        s.plant.spec(),
+        s.dt.as_secs_f64()
+    )
+    .is_ok());
+    let rob = r.certificate.robust.as_ref().unwrap();
+    assert!(rob.stable < rob.samples && rob.worst_max_real_eigenvalue > 0.0);
+}

@@ -50,8 +50,12 @@ fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
     // (name, Rust objective, tolerance, one-sided: Some(maximise) for regularisation stages)
     let mut cases: Vec<(String, f64, f64, Option<bool>)> = Vec::new();
     let mut files = Vec::new();
-    let mut add = |label: String, d: &ftc_gateway::design::Design, max: usize| {
-        for (i, sp) in d.problems.iter().enumerate().take(max) {
+    // The first `max` problems of a design, and every later one whose step matches `also`.
+    let mut add = |label: String, d: &ftc_gateway::design::Design, max: usize, also: &[&str]| {
+        for (i, sp) in d.problems.iter().enumerate() {
+            if i >= max && !also.iter().any(|a| sp.step.contains(a)) {
+                continue;
+            }
             let name = format!("{label}-{i:02}");
             let path = dir.join(format!("{name}.json"));
             std::fs::write(&path, sp.problem.to_json()).unwrap();
@@ -91,12 +95,15 @@ fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
             Strategy::Iterative,
         ] {
             match design(dm, name, s, &DesignOptions::default()) {
-                // The iterative design: its first iterations (P1/P2) are enough.
-                Ok(d) => add(
+                // The iterative design: its first iterations (P1/P2), and the regularised
+                // last P1 with the P2 redone on it (when the design regularises).
+                Ok(d) if s == Strategy::Iterative => add(
                     format!("{name}-{s}"),
                     &d,
-                    if s == Strategy::Iterative { 10 } else { 12 },
+                    10,
+                    &["(regularised, stage", "after the regularised P1"],
                 ),
+                Ok(d) => add(format!("{name}-{s}"), &d, 12, &[]),
                 Err(e) => assert!(name.starts_with("random"), "{name} {s}: {e}"),
             }
         }
