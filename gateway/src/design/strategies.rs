@@ -330,6 +330,9 @@ fn observer_level(ctx: &mut Ctx<'_>, d: &IterationData<'_>, P0: &DMatrix<f64>, g
 /// 2. keep Q ⪰ ½t₁·I and minimise ‖X‖ + ‖Y‖, so ‖H‖ = ‖Q⁻¹X‖ ≤ 2‖X‖/t₁ and
 ///    ‖L₁‖ = ‖Q⁻¹Y‖ ≤ 2‖Y‖/t₁ are as small as the bound allows.
 ///
+/// The design applies it to the last P1 only, and only when its Q is near-singular
+/// ([`P1_NEAR_SINGULAR`]); the observer gains come from that P1 alone.
+///
 /// Prop. 2 does not use the optimality of Σβ: P2 at iteration j is feasible at
 /// (M = 0, P⁽ʲ⁻¹⁾, γ⁽ʲ⁻¹⁾) for *any* point (Q, X, Y, Λ) feasible for P1 (P1 is (4.31) at
 /// exactly those values), so γ⁽ʲ⁾ ≤ γ⁽ʲ⁻¹⁾ holds for the regularised point, which meets
@@ -457,6 +460,7 @@ fn regularised_p1(
         }
     }
 }
+
 /// The min-Σβ point of the last P1 is regularised ([`regularised_p1`]) when
 /// λ_min(Q)/λ_max(Q) is below this: the optimum then lies on the boundary of Q ≻ 0 and the
 /// observer gains Q⁻¹X, Q⁻¹Y are unbounded (measured: 5e-11 on the motivating example, gains
