@@ -319,7 +319,9 @@ fn motivating_iterative_gains_are_bounded_and_run_sampled() {
     let it = designed("motivating", Strategy::Iterative);
     let r = &it.report;
     assert!(
-        r.notes.iter().any(|n| n.contains("regularised")),
+        r.notes
+            .iter()
+            .any(|n| n.contains("regularised") && n.contains("λ_min/λ_max(Q)")),
         "{:?}",
         r.notes
     );
