@@ -325,6 +325,227 @@ fn observer_level(ctx: &mut Ctx<'_>, d: &IterationData<'_>, P0: &DMatrix<f64>, g
     }
 }
 
+/// P1 (4.31) regularised: the observer step's Σβ optimum leaves the ASUIO gains unbounded
+/// (motivating example: H up to 1.5e3, L up to 4.8e5, an observer pole at −2.6e5 rad/s),
+/// the same phenomenon as the min-γ syntheses, so the feasibility.md recipe is applied to it
+/// with Σβ in the role of γ: Σβ ≤ (1 + slack)·Σβ* (Σβ* from `opt`), then
+/// 1. maximise λ_min(Q) subject to Q ⪯ 10·max(λ_max(Q*), 1)·I;
+/// 2. keep Q ⪰ ½t₁·I and minimise ‖X‖ + ‖Y‖, so ‖H‖ = ‖Q⁻¹X‖ ≤ 2‖X‖/t₁ and
+///    ‖L₁‖ = ‖Q⁻¹Y‖ ≤ 2‖Y‖/t₁ are as small as the bound allows.
+///
+/// The design applies it to the last P1 only, and only when its Q is near-singular
+/// ([`P1_NEAR_SINGULAR`]); the observer gains come from that P1 alone.
+///
+/// Prop. 2 does not use the optimality of Σβ: P2 at iteration j is feasible at
+/// (M = 0, P⁽ʲ⁻¹⁾, γ⁽ʲ⁻¹⁾) for *any* point (Q, X, Y, Λ) feasible for P1 (P1 is (4.31) at
+/// exactly those values), so γ⁽ʲ⁾ ≤ γ⁽ʲ⁻¹⁾ holds for the regularised point, which meets
+/// every constraint of P1 (the stages only add constraints). Likewise P1 of iteration
+/// j + 1 accepts the (Q, X, Y, Λ) of iteration j, since with K_known + M⁽ʲ⁾P⁽ʲ⁾⁻¹ and M = 0
+/// (4.31) is the matrix P2 made negative definite. A stage that fails or returns a point
+/// violating a constraint is dropped (the previous point is kept, with a note), as in
+/// [`Ctx::regularised_at`]; `None` when stage 1 already fails (the min-Σβ point stays).
+fn regularised_p1(
+    ctx: &mut Ctx<'_>,
+    step: &str,
+    p1: &lmis::IterativeObserverStep,
+    opt: &Solution,
+) -> Result<Option<Solution>, DesignError> {
+    let sum = |p1: &lmis::IterativeObserverStep| {
+        p1.betas
+            .iter()
+            .skip(1)
+            .fold(p1.betas[0].expr(), |acc, b| acc + b.expr())
+    };
+    let mut s_opt = 0.0;
+    for b in &p1.betas {
+        s_opt += opt.scalar(*b).map_err(ctx.model(step))?;
+    }
+    let target = (1.0 + ctx.opts.slack()) * s_opt;
+    let q_star = opt.matrix(p1.Q).map_err(ctx.model(step))?;
+    let cap = 10.0 * q_star.symmetric_eigenvalues().max().max(1.0);
+    let k = p1.Q.rows();
+    let strategy = ctx.strategy.name().to_string();
+    let model = |e: LmiError| DesignError::Model {
+        strategy: strategy.clone(),
+        step: format!("{step} (regularised)"),
+        cause: e,
+    };
+    let mut capped = p1.problem.clone();
+    capped.set_name(&format!("{} (regularised)", p1.problem.name()));
+    capped
+        .add_scalar_inequality(
+            "Σβ ≤ (1 + slack)·Σβ*",
+            crate::lmi::FAMILY_REGULARISATION,
+            sum(p1),
+            crate::lmi::Inequality::LessEq,
+            target,
+        )
+        .map_err(model)?;
+    capped
+        .add_positive_semidefinite(
+            "Q ⪯ cap·I",
+            crate::lmi::FAMILY_REGULARISATION,
+            Expr::from(DMatrix::identity(k, k) * cap) - p1.Q.expr(),
+        )
+        .map_err(model)?;
+    let mut s1 = capped.clone();
+    let t = s1.scalar("regularisation t").map_err(model)?;
+    s1.add_positive_semidefinite(
+        "Q ⪰ t·I",
+        crate::lmi::FAMILY_REGULARISATION,
+        p1.Q.expr() - t.times_identity(k),
+    )
+    .map_err(model)?;
+    s1.maximize(t).map_err(model)?;
+    let stage1 = match s1.solve(&ctx.settings) {
+        Ok(s) if usable_stage(&s) => s,
+        Ok(s) => {
+            ctx.notes.push(format!(
+                "{step}: regularisation stage 1 returned {:?} with a constraint violated (min slack {:.3e}); using the min-Σβ solution",
+                s.quality,
+                s.min_slack()
+            ));
+            return Ok(None);
+        }
+        Err(e) => {
+            ctx.notes.push(format!(
+                "{step}: regularisation stage 1 failed ({e}); using the min-Σβ solution"
+            ));
+            return Ok(None);
+        }
+    };
+    ctx.record(&format!("{step} (regularised, stage 1)"), &s1, &stage1);
+    let t1 = stage1.scalar(t).map_err(model)?;
+    let mut s2 = capped;
+    s2.add_positive_semidefinite(
+        "Q ⪰ ½t₁·I",
+        crate::lmi::FAMILY_REGULARISATION,
+        p1.Q.expr() - Expr::from(DMatrix::identity(k, k) * (0.5 * t1)),
+    )
+    .map_err(model)?;
+    let mut norm_terms = Vec::new();
+    for (name, v) in [("X", p1.X), ("Y", p1.Y)] {
+        let tv = s2
+            .scalar(&format!("regularisation t_{name}"))
+            .map_err(model)?;
+        let m = crate::lmi::BlockMatrix::new(2)
+            .block(0, 0, tv.times_identity(v.rows()))
+            .block(0, 1, v)
+            .block(1, 1, tv.times_identity(v.cols()));
+        s2.add_positive_semidefinite(
+            &format!("‖{name}‖ ≤ t_{name}"),
+            crate::lmi::FAMILY_REGULARISATION,
+            m,
+        )
+        .map_err(model)?;
+        norm_terms.push(tv);
+    }
+    s2.minimize(norm_terms[0].expr() + norm_terms[1].expr())
+        .map_err(model)?;
+    match s2.solve(&ctx.settings) {
+        Ok(s) if usable_stage(&s) => {
+            ctx.record(&format!("{step} (regularised, stage 2)"), &s2, &s);
+            Ok(Some(s))
+        }
+        Ok(s) => {
+            ctx.notes.push(format!(
+                "{step}: regularisation stage 2 returned {:?} with a constraint violated (min slack {:.3e}); using stage 1",
+                s.quality,
+                s.min_slack()
+            ));
+            Ok(Some(stage1))
+        }
+        Err(e) => {
+            ctx.notes.push(format!(
+                "{step}: regularisation stage 2 failed ({e}); using stage 1"
+            ));
+            Ok(Some(stage1))
+        }
+    }
+}
+
+/// The min-Σβ point of the last P1 is regularised ([`regularised_p1`]) when
+/// λ_min(Q)/λ_max(Q) is below this: the optimum then lies on the boundary of Q ≻ 0 and the
+/// observer gains Q⁻¹X, Q⁻¹Y are unbounded (measured: 5e-11 on the motivating example, gains
+/// up to 3e7; 1.1e-3 on the aircraft, gains ≈ 10).
+const P1_NEAR_SINGULAR: f64 = 1e-6;
+
+/// P2 of iteration j redone with the regularised P1 point (`reg`, solved at K_known =
+/// `d.K_known`, P⁽ʲ⁻¹⁾ and γ⁽ʲ⁻¹⁾ = `g_prev`): returns the controller K, the γ it is designed
+/// to and the observer's (Q, X, Y). By Prop. 2 (M = 0, P⁽ʲ⁻¹⁾, γ⁽ʲ⁻¹⁾) is feasible for this
+/// P2, so γ ≤ γ⁽ʲ⁻¹⁾, i.e. at most the last |Δγ| above the min-Σβ path's γ⁽ʲ⁾. If the solver
+/// fails or returns a larger γ, K_known itself is kept: (4.31) holds at M = 0 with γ⁽ʲ⁻¹⁾
+/// because `reg` is feasible for P1.
+#[allow(clippy::type_complexity)]
+fn controller_after_regularised_p1(
+    ctx: &mut Ctx<'_>,
+    notes: &mut Vec<String>,
+    d: &IterationData<'_>,
+    p1: &lmis::IterativeObserverStep,
+    reg: &Solution,
+    g_prev: f64,
+    j: usize,
+) -> Result<
+    (
+        DMatrix<f64>,
+        f64,
+        (DMatrix<f64>, DMatrix<f64>, DMatrix<f64>),
+    ),
+    DesignError,
+> {
+    let s1 = format!("P1 j={j} (regularised)");
+    let Q = reg.matrix(p1.Q).map_err(ctx.model(&s1))?;
+    let X = reg.matrix(p1.X).map_err(ctx.model(&s1))?;
+    let Y = reg.matrix(p1.Y).map_err(ctx.model(&s1))?;
+    let mut b = [0.0; 5];
+    for (bi, v) in b.iter_mut().zip(&p1.betas) {
+        *bi = reg.scalar(*v).map_err(ctx.model(&s1))?;
+    }
+    let s2 = format!("P2 j={j} (after the regularised P1)");
+    let p2 = lmis::iterative_controller_step(d, &Q, &X, &Y, b).map_err(ctx.model(&s2))?;
+    ctx.export(&s2, &p2.problem);
+    let kept = |why: String, notes: &mut Vec<String>| {
+        notes.push(format!(
+            "{s2}: {why}; kept K_known of iteration {} with γ = {g_prev:.6} ((4.31) holds there at M = 0)",
+            j.saturating_sub(1)
+        ));
+    };
+    match p2.problem.solve(&ctx.settings) {
+        Ok(sol2) => {
+            ctx.record(&s2, &p2.problem, &sol2);
+            let g = sol2.scalar(p2.gamma).map_err(ctx.model(&s2))?;
+            if g <= g_prev {
+                let Pj = sol2.matrix(p2.P).map_err(ctx.model(&s2))?;
+                let Mj = sol2.matrix(p2.M).map_err(ctx.model(&s2))?;
+                let Pinv = Pj
+                    .try_inverse()
+                    .ok_or_else(|| ctx.model(&s2)(LmiError::Invalid("P singular".into())))?;
+                notes.push(format!(
+                    "observer from P1 of iteration {j} regularised (Σβ ≤ (1 + slack)·Σβ*, then max λ_min(Q), min ‖X‖ + ‖Y‖); its P2 gives γ = {g:.6} (≤ γ⁽ʲ⁻¹⁾ = {g_prev:.6})"
+                ));
+                return Ok((d.K_known + Mj * Pinv, g, (Q, X, Y)));
+            }
+            kept(
+                format!("returned γ = {g:.6} > γ⁽ʲ⁻¹⁾ ({})", sol2.info.status),
+                notes,
+            );
+        }
+        Err(
+            e @ (SolveError::NumericalInaccuracy { .. }
+            | SolveError::IterationLimit { .. }
+            | SolveError::Infeasible { .. }),
+        ) => kept(format!("failed ({e})"), notes),
+        Err(e) => {
+            return Err(DesignError::Solve {
+                strategy: ctx.strategy.name().into(),
+                step: s2,
+                cause: Box::new(e),
+            })
+        }
+    }
+    Ok((d.K_known.clone(), g_prev, (Q, X, Y)))
+}
+
 /// Whether P1 (4.31) of the first iteration is solvable with this baseline (exported first).
 fn p1_feasible(
     ctx: &mut Ctx<'_>,
@@ -1378,6 +1599,9 @@ pub fn design_with(
             let mut g_prev = ctrl.gamma;
             let io = &opts.iterative;
             let mut last = None;
+            // The last P1 with the data it was solved at (K_known, P, γ), for the observer
+            // regularisation after the loop.
+            let mut last_p1 = None;
             let unc = ctx.unc.clone();
             for j in 1..=io.max_iterations {
                 let d = IterationData {
@@ -1396,6 +1620,7 @@ pub fn design_with(
                 let s1 = format!("P1 j={j}");
                 let p1 = lmis::iterative_observer_step(&d, &P, g_prev).map_err(ctx.model(&s1))?;
                 let sol1 = ctx.solve(&s1, &p1.problem)?;
+                last_p1 = Some((j, p1.clone(), sol1.clone(), K_known.clone(), g_prev));
                 let Q = sol1.matrix(p1.Q).map_err(ctx.model(&s1))?;
                 let X = sol1.matrix(p1.X).map_err(ctx.model(&s1))?;
                 let Y = sol1.matrix(p1.Y).map_err(ctx.model(&s1))?;
@@ -1478,8 +1703,49 @@ pub fn design_with(
                     io.max_iterations, io.epsilon
                 ));
             }
-            gamma.insert("iterative".to_string(), g_prev);
             gamma_optimal.insert("iterative".to_string(), g_prev);
+            // The observer gains come from the last P1 only. When its min-Σβ point has a
+            // near-singular Q (the optimum on the boundary of Q ≻ 0, where H = Q⁻¹X and
+            // L₁ = Q⁻¹Y blow up), regularise it and redo its P2 with the regularised point.
+            // Algorithm 4.1 itself runs on the min-Σβ points: regularising every P1 stalled
+            // the aircraft at γ = 5.759 after 6 iterations (2.627 without) and left its FE
+            // RMSE on aircraft-ch3 at 0.078 (sequential 0.039); regularising only the last,
+            // well-conditioned aircraft P1 (λ_min/λ_max(Q*) = 1.1e-3) slowed its observer
+            // and gave 0.072. The motivating example's last P1 has λ_min/λ_max = 5e-11.
+            let (jl, p1l, opt1l, Kl, gl) = last_p1.expect("at least one iteration");
+            let sl = format!("P1 j={jl}");
+            let q_eig = opt1l
+                .matrix(p1l.Q)
+                .map_err(ctx.model(&sl))?
+                .symmetric_eigenvalues();
+            let q_ratio = q_eig.min() / q_eig.max();
+            let reg = if q_ratio < P1_NEAR_SINGULAR {
+                notes.push(format!("P1 of iteration {jl}: λ_min/λ_max(Q) = {q_ratio:.3e} < {P1_NEAR_SINGULAR:e} at the min-Σβ point (unbounded observer gains); regularised"));
+                regularised_p1(&mut ctx, &sl, &p1l, &opt1l)?
+            } else {
+                None
+            };
+            if let Some(reg) = reg {
+                let d = IterationData {
+                    A: &dm.A,
+                    B: &dm.B,
+                    F: &dm.F,
+                    aug: &aug,
+                    unc: unc.as_ref(),
+                    K_known: &Kl,
+                    Cx: &Cx,
+                    Ce: &Ce,
+                    placement: io.identity_placement,
+                    margin: opts.margin(),
+                    region: opts.observer_region(),
+                };
+                let (Kr, gr, qxy) =
+                    controller_after_regularised_p1(&mut ctx, &mut notes, &d, &p1l, &reg, gl, jl)?;
+                K_known = Kr;
+                g_prev = gr;
+                last = Some(qxy);
+            }
+            gamma.insert("iterative".to_string(), g_prev);
             let (Q, X, Y) = last.expect("at least one iteration");
             let Qlu = Q.lu();
             let H = Qlu
