@@ -52,8 +52,9 @@ fn main() {
     // OPTIONS=file.toml: design options (e.g. `[solver] kkt = "faer"`), else the defaults
     // with the iterative strategy capped at 3 iterations.
     let mut opts = match std::env::var("OPTIONS") {
-        Ok(p) => ftc_gateway::app::design_cmd::load_options(Some(std::path::Path::new(&p)))
-            .unwrap(),
+        Ok(p) => {
+            ftc_gateway::app::design_cmd::load_options(Some(std::path::Path::new(&p))).unwrap()
+        }
         Err(_) => DesignOptions::default(),
     };
     if std::env::var_os("OPTIONS").is_none() {

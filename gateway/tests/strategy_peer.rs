@@ -46,20 +46,13 @@ fn random_plant(n: usize, seed: u64) -> DesignModel {
 
 #[test]
 fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
-    let dir = common::scratch("strategy-peer");
-    // (name, Rust objective, tolerance, one-sided: Some(maximise) for regularisation stages)
-    let mut cases: Vec<(String, f64, f64, Option<bool>)> = Vec::new();
-    let mut files = Vec::new();
+    let mut peer = common::PeerCheck::new("strategy-peer");
     // The first `max` problems of a design, and every later one whose step matches `also`.
     let mut add = |label: String, d: &ftc_gateway::design::Design, max: usize, also: &[&str]| {
         for (i, sp) in d.problems.iter().enumerate() {
             if i >= max && !also.iter().any(|a| sp.step.contains(a)) {
                 continue;
             }
-            let name = format!("{label}-{i:02}");
-            let path = dir.join(format!("{name}.json"));
-            std::fs::write(&path, sp.problem.to_json()).unwrap();
-            files.push(path);
             let class = if sp.step.contains("regularised") {
                 1e-1
             } else if sp.quality != ftc_gateway::lmi::Quality::Solved || sp.positivity_slack < 1e-5
@@ -68,11 +61,20 @@ fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
             } else {
                 1e-4
             };
-            let one_sided = sp
+            peer.problem(
+                format!("{label}-{i:02}"),
+                &sp.problem.to_json(),
+                sp.objective,
+                class,
+            );
+            let c = peer.cases.last_mut().expect("just added");
+            // Regularisation stages: a Rust point better than the peer's is no failure.
+            c.one_sided = sp
                 .step
                 .contains("regularised")
                 .then(|| sp.problem.is_maximization());
-            cases.push((name, sp.objective, class, one_sided));
+            // Objectives that are ~0 (a γ at its floor of a decoupling observer).
+            c.absolute_floor = true;
         }
     };
     let plants: Vec<(String, DesignModel)> = vec![
@@ -108,50 +110,14 @@ fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
             }
         }
     }
-    assert!(cases.len() >= 40, "only {} problems exported", cases.len());
-    let out = dir.join("result.json");
-    let mut args: Vec<&std::path::Path> = vec![
-        std::path::Path::new("--solvers"),
-        std::path::Path::new("CLARABEL"),
-        std::path::Path::new("--out"),
-        &out,
-    ];
-    args.extend(files.iter().map(|p| p.as_path()));
-    common::run_peer("solve_lmi.py", &args);
-    let res: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    let mut checked = 0;
-    let mut failures = Vec::new();
-    let mut worst: (f64, String) = (0.0, String::new());
-    for (name, rust_obj, tol, one_sided) in &cases {
-        let r = &res[name]["CLARABEL"];
-        let Some(peer) = r["objective"].as_f64() else {
-            panic!("{name}: cvxpy/CLARABEL did not solve it ({})", r["status"]);
-        };
-        let tol = *tol;
-        let e = common::rel(*rust_obj, peer);
-        if e > worst.0 {
-            worst = (e, name.clone());
-        }
-        // Objectives that are ~0 (a γ at its floor of a decoupling observer) compare absolutely.
-        let below_floor =
-            rust_obj.abs() < 1e-2 && peer.abs() < 1e-2 && (rust_obj - peer).abs() < 5e-4;
-        // Regularisation stages: a Rust point better than the peer's is not a failure.
-        let better = match one_sided {
-            Some(true) => *rust_obj >= peer,
-            Some(false) => *rust_obj <= peer,
-            None => false,
-        };
-        if !(e < tol || below_floor || better) {
-            failures.push(format!(
-                "{name}: Rust {rust_obj} vs cvxpy {peer} (rel {e:.2e}, tolerance {tol:.0e})"
-            ));
-        }
-        checked += 1;
-    }
-    assert!(failures.is_empty(), "{}", failures.join("\n"));
+    assert!(
+        peer.cases.len() >= 40,
+        "only {} problems exported",
+        peer.cases.len()
+    );
+    let r = peer.run();
     eprintln!(
-        "{checked} strategy LMIs agree with cvxpy/CLARABEL; worst {:.2e} at {}",
-        worst.0, worst.1
+        "{} strategy LMIs agree with cvxpy/CLARABEL; worst tight one {:.2e} at {}",
+        r.checked, r.worst_tight.0, r.worst_tight.1
     );
 }
