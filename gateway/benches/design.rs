@@ -13,30 +13,12 @@
 //! keeps only the matching rows. Results: docs/benchmarks.md.
 
 use ftc_gateway::design::{design, Design, DesignOptions, Strategy};
-use ftc_gateway::lmi::testbed::SeededRng;
-use nalgebra::DMatrix;
+use ftc_gateway::lmi::testbed::random_design_plant;
 use plants::design::DesignModel;
 use plants::models::builtin;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::Instant;
-
-#[allow(non_snake_case)]
-fn random_plant(n: usize, seed: u64) -> DesignModel {
-    let mut rng = SeededRng::new(seed);
-    let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
-    let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.3;
-    let B = rng.normal_matrix(n, m);
-    let C = rng.normal_matrix(p, n);
-    let mut dm = DesignModel::linear(A, B.clone(), C);
-    dm.D = rng.normal_matrix(n, l) * 0.5;
-    dm.D2 = DMatrix::zeros(p, l);
-    dm.F = B.columns(0, 1).into_owned();
-    dm.fault_names = vec!["fa".into()];
-    dm.M = Some(DMatrix::identity(n, n) * 0.1);
-    dm.N = Some(DMatrix::identity(n, n) * 0.1);
-    dm
-}
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(|a, b| a.partial_cmp(b).unwrap());
@@ -61,7 +43,10 @@ fn main() {
             .map(|p| (p.to_string(), builtin(p).unwrap().design_model()))
             .collect();
     for n in [4, 8, 16, 24] {
-        plants.push((format!("random-{n}"), random_plant(n, 100 + n as u64)));
+        plants.push((
+            format!("random-{n}"),
+            random_design_plant(n, 100 + n as u64),
+        ));
     }
     let only = std::env::var("FTC_BENCH_ONLY").ok();
     for (name, dm) in &plants {

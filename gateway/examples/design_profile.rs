@@ -6,27 +6,8 @@
 //! (N: the bench's seeded random plant with N states, seed `SEED` or 100 + N; `REPS`
 //! extra untimed-for-the-table repetitions print their wall time).
 use ftc_gateway::design::{design_with, DesignOptions, Strategy};
-use ftc_gateway::lmi::testbed::SeededRng;
-use nalgebra::DMatrix;
-use plants::design::DesignModel;
+use ftc_gateway::lmi::testbed::random_design_plant;
 use std::time::Instant;
-
-#[allow(non_snake_case)]
-fn random_plant(n: usize, seed: u64) -> DesignModel {
-    let mut rng = SeededRng::new(seed);
-    let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
-    let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.3;
-    let B = rng.normal_matrix(n, m);
-    let C = rng.normal_matrix(p, n);
-    let mut dm = DesignModel::linear(A, B.clone(), C);
-    dm.D = rng.normal_matrix(n, l) * 0.5;
-    dm.D2 = DMatrix::zeros(p, l);
-    dm.F = B.columns(0, 1).into_owned();
-    dm.fault_names = vec!["fa".into()];
-    dm.M = Some(DMatrix::identity(n, n) * 0.1);
-    dm.N = Some(DMatrix::identity(n, n) * 0.1);
-    dm
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -38,7 +19,7 @@ fn main() {
         .unwrap_or_else(|| "/tmp/lmi_dims".into());
     std::fs::create_dir_all(&out).unwrap();
     let dm = match which.parse::<usize>() {
-        Ok(n) => random_plant(
+        Ok(n) => random_design_plant(
             n,
             std::env::var("SEED").map_or(100 + n as u64, |s| s.parse().unwrap()),
         ),

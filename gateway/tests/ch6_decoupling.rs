@@ -6,9 +6,8 @@ mod common;
 
 use ftc_gateway::design::decoupling::{fe_problem, DecouplingOptions};
 use ftc_gateway::design::{design, Design, DesignOptions, Strategy};
-use ftc_gateway::lmi::testbed::SeededRng;
+use ftc_gateway::lmi::testbed::{random_design_plant, SeededRng};
 use nalgebra::DMatrix;
-use plants::design::DesignModel;
 use plants::models::builtin;
 use plants::scenario::Scenario;
 use plants::sim::Simulator;
@@ -173,21 +172,6 @@ fn aircraft_simulation_estimates_the_staircase_fault() {
 /// A = 0.5·G/√n − I. (With that family here, the regularisation stage 1 of P1 j = 1 at 6
 /// states, max t, came out 0.0550 in Rust and 0.0487 in cvxpy + CLARABEL, outside the
 /// 1e-1 of the stages: not investigated, so this test keeps the family it was written for.)
-fn random_plant(n: usize, seed: u64) -> DesignModel {
-    let mut rng = SeededRng::new(seed);
-    let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
-    let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.3;
-    let B = rng.normal_matrix(n, m);
-    let C = rng.normal_matrix(p, n);
-    let mut dm = DesignModel::linear(A, B.clone(), C);
-    dm.D = rng.normal_matrix(n, l) * 0.5;
-    dm.D2 = DMatrix::zeros(p, l);
-    dm.F = B.columns(0, 1).into_owned();
-    dm.fault_names = vec!["fa".into()];
-    dm.M = Some(DMatrix::identity(n, n) * 0.1);
-    dm.N = Some(DMatrix::identity(n, n) * 0.1);
-    dm
-}
 
 #[test]
 fn every_chapter6_lmi_agrees_with_cvxpy_clarabel() {
@@ -204,7 +188,7 @@ fn every_chapter6_lmi_agrees_with_cvxpy_clarabel() {
         let mut done = false;
         for seed in 0..12u64 {
             if let Ok(d) = design(
-                &random_plant(n, 70 + 13 * n as u64 + seed),
+                &random_design_plant(n, 70 + 13 * n as u64 + seed),
                 "random",
                 Strategy::RobustDecoupling,
                 &o,
@@ -244,7 +228,7 @@ fn sixteen_state_random_plant_is_refused_by_the_unobserved_gain() {
     // +0.66): Theorem 6.1 designs K⁽⁰⁾, W⁽⁰⁾, and P1 j = 1 is refused before the solve,
     // by name and with the measured gain (4.42 measured; cvxpy's optimum over L is 8.35
     // with CLARABEL and SCS). The same seed in the bench's A = 0.5·G/√n − I designs.
-    let dm = random_plant(16, 70 + 13 * 16);
+    let dm = random_design_plant(16, 70 + 13 * 16);
     let e = design(
         &dm,
         "random",

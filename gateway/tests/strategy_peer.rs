@@ -23,26 +23,9 @@
 mod common;
 
 use ftc_gateway::design::{design, DesignOptions, Strategy};
-use ftc_gateway::lmi::testbed::SeededRng;
-use nalgebra::DMatrix;
+use ftc_gateway::lmi::testbed::random_design_plant;
 use plants::design::DesignModel;
 use plants::models::builtin;
-
-fn random_plant(n: usize, seed: u64) -> DesignModel {
-    let mut rng = SeededRng::new(seed);
-    let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
-    let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.3;
-    let B = rng.normal_matrix(n, m);
-    let C = rng.normal_matrix(p, n);
-    let mut dm = DesignModel::linear(A, B.clone(), C);
-    dm.D = rng.normal_matrix(n, l) * 0.5;
-    dm.D2 = DMatrix::zeros(p, l);
-    dm.F = B.columns(0, 1).into_owned();
-    dm.fault_names = vec!["fa".into()];
-    dm.M = Some(DMatrix::identity(n, n) * 0.1);
-    dm.N = Some(DMatrix::identity(n, n) * 0.1);
-    dm
-}
 
 #[test]
 fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
@@ -86,8 +69,8 @@ fn every_strategy_lmi_agrees_with_cvxpy_clarabel() {
             "aircraft".into(),
             builtin("aircraft").unwrap().design_model(),
         ),
-        ("random4".into(), random_plant(4, 11)),
-        ("random8".into(), random_plant(8, 12)),
+        ("random4".into(), random_design_plant(4, 11)),
+        ("random8".into(), random_design_plant(8, 12)),
     ];
     for (name, dm) in &plants {
         for s in [

@@ -101,6 +101,26 @@ pub fn random_synthesis_plant(n: usize, seed: u64) -> StateFeedbackPlant {
     StateFeedbackPlant { A, Bu, Bw, C1, D12 }
 }
 
+/// The design benchmark's and the strategy peer tests' random plant: n states, m = n/4
+/// inputs, p = n/2 outputs, two disturbances (D ~ 0.5·N(0, 1), no D₂), one actuator fault
+/// along B's first column, A = G/√n − 0.3·I (some plants unstable) and the uncertainty
+/// ΔA = M𝓕N with M = N = 0.1·I.
+pub fn random_design_plant(n: usize, seed: u64) -> plants::design::DesignModel {
+    let mut rng = SeededRng::new(seed);
+    let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
+    let A = rng.normal_matrix(n, n) * (1.0 / (n as f64).sqrt()) - DMatrix::identity(n, n) * 0.3;
+    let B = rng.normal_matrix(n, m);
+    let C = rng.normal_matrix(p, n);
+    let mut dm = plants::design::DesignModel::linear(A, B.clone(), C);
+    dm.D = rng.normal_matrix(n, l) * 0.5;
+    dm.D2 = DMatrix::zeros(p, l);
+    dm.F = B.columns(0, 1).into_owned();
+    dm.fault_names = vec!["fa".into()];
+    dm.M = Some(DMatrix::identity(n, n) * 0.1);
+    dm.N = Some(DMatrix::identity(n, n) * 0.1);
+    dm
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
