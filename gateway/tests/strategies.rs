@@ -367,4 +367,27 @@ fn motivating_iterative_gains_are_bounded_and_run_sampled() {
     .is_ok());
     let rob = r.certificate.robust.as_ref().unwrap();
     assert!(rob.stable < rob.samples && rob.worst_max_real_eigenvalue > 0.0);
+    // ... and the report says so in words.
+    assert!(
+        r.certificate
+            .notes
+            .iter()
+            .any(|n| n.starts_with("robust samples:") && n.contains("are unstable")),
+        "{:?}",
+        r.certificate.notes
+    );
+}
+
+#[test]
+fn robust_sample_warning_only_when_a_sample_is_unstable() {
+    // The aircraft's sequential loop holds every sample: no warning note.
+    let d = designed("aircraft", Strategy::Sequential);
+    let rob = d.report.certificate.robust.as_ref().unwrap();
+    assert_eq!(rob.stable, rob.samples, "{rob:?}");
+    assert!(!d
+        .report
+        .certificate
+        .notes
+        .iter()
+        .any(|n| n.starts_with("robust samples:")));
 }

@@ -1070,6 +1070,23 @@ pub(super) fn certify_design(
             worst_max_real_eigenvalue: worst,
         }
     });
+    let mut notes: Vec<String> = vec![
+        "composite loop rebuilt from the gains in [x; e] coordinates (eq. 3.7), ΔA = 0: eigenvalues and H∞ norm d̄ → [C_x x; C_e e] by the Hamiltonian method".into(),
+        "claimed bounds: each subsystem's H∞ norm (Hamiltonian bisection, checked against a frequency sweep) must not exceed its γ".into(),
+    ];
+    // Reported, not gated: the nominal and separated designs do not claim robustness, and
+    // for the integrated ones the book's LMIs bound subsystems, not this composite loop
+    // (docs/benchmarks.md: the motivating example's sequential and iterative loops).
+    if let Some(rb) = robust.as_ref().filter(|rb| rb.stable < rb.samples) {
+        let msg = format!(
+            "robust samples: {} of {} composite loops with ΔA = M𝓕N, ‖𝓕‖ = 1, are unstable (worst max Re λ = {:.4e}): these gains do not hold the whole uncertainty set",
+            rb.samples - rb.stable,
+            rb.samples,
+            rb.worst_max_real_eigenvalue
+        );
+        tracing::warn!("{msg}");
+        notes.push(msg);
+    }
     Ok(CertificateReport {
         hurwitz: true,
         max_real_eigenvalue: max_real,
@@ -1078,10 +1095,7 @@ pub(super) fn certify_design(
         margin,
         robust,
         relation_residual: nominal.relation_residual,
-        notes: vec![
-            "composite loop rebuilt from the gains in [x; e] coordinates (eq. 3.7), ΔA = 0: eigenvalues and H∞ norm d̄ → [C_x x; C_e e] by the Hamiltonian method".into(),
-            "claimed bounds: each subsystem's H∞ norm (Hamiltonian bisection, checked against a frequency sweep) must not exceed its γ".into(),
-        ],
+        notes,
     })
 }
 
