@@ -23,7 +23,7 @@ use ftc_gateway::design::simultaneous::{
     sliding_motion, switching_matrix, theorem_5_2_necessary_norm, Chapter5Model,
 };
 use ftc_gateway::design::{design, Design, DesignOptions, Strategy};
-use ftc_gateway::lmi::testbed::SeededRng;
+use ftc_gateway::lmi::testbed::{random_design_plant_with, SeededRng};
 use nalgebra::DMatrix;
 use plants::design::DesignModel;
 use plants::models::builtin;
@@ -120,18 +120,7 @@ fn random_ch6_plant(n: usize) -> (DesignModel, Option<String>, Option<(Design, f
     let mut why = None;
     let mut last = None;
     for seed in 0..6u64 {
-        let mut rng = SeededRng::new(70 + 13 * n as u64 + seed);
-        let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
-        let A = rng.normal_matrix(n, n) * (0.5 / (n as f64).sqrt()) - DMatrix::identity(n, n);
-        let B = rng.normal_matrix(n, m);
-        let C = rng.normal_matrix(p, n);
-        let mut dm = DesignModel::linear(A, B.clone(), C);
-        dm.D = rng.normal_matrix(n, l) * 0.5;
-        dm.D2 = DMatrix::zeros(p, l);
-        dm.F = B.columns(0, 1).into_owned();
-        dm.fault_names = vec!["fa".into()];
-        dm.M = Some(DMatrix::identity(n, n) * 0.1);
-        dm.N = Some(DMatrix::identity(n, n) * 0.1);
+        let dm = random_design_plant_with(n, 70 + 13 * n as u64 + seed, 0.5, 1.0, 0.1);
         let t0 = Instant::now();
         match design(
             &dm,

@@ -9,8 +9,7 @@
 //! 70 + 13n + k, k = 0..5.
 #![allow(non_snake_case)]
 use ftc_gateway::design::{design_with, DesignOptions, Strategy};
-use ftc_gateway::lmi::testbed::SeededRng;
-use nalgebra::DMatrix;
+use ftc_gateway::lmi::testbed::random_design_plant_with;
 use plants::design::DesignModel;
 
 fn env(k: &str, d: f64) -> f64 {
@@ -26,19 +25,7 @@ fn random_ch6_plant(n: usize, seed: u64) -> DesignModel {
         env("A_SHIFT", 0.3),
         env("MN_SCALE", 0.1),
     );
-    let mut rng = SeededRng::new(seed);
-    let (m, p, l) = ((n / 4).max(1), (n / 2).max(1), 2);
-    let A = rng.normal_matrix(n, n) * (sc / (n as f64).sqrt()) - DMatrix::identity(n, n) * sh;
-    let B = rng.normal_matrix(n, m);
-    let C = rng.normal_matrix(p, n);
-    let mut dm = DesignModel::linear(A, B.clone(), C);
-    dm.D = rng.normal_matrix(n, l) * 0.5;
-    dm.D2 = DMatrix::zeros(p, l);
-    dm.F = B.columns(0, 1).into_owned();
-    dm.fault_names = vec!["fa".into()];
-    dm.M = Some(DMatrix::identity(n, n) * mn);
-    dm.N = Some(DMatrix::identity(n, n) * mn);
-    dm
+    random_design_plant_with(n, seed, sc, sh, mn)
 }
 
 fn main() {
