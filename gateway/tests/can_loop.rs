@@ -1029,6 +1029,22 @@ fn augment_controller_silence_over_can_enters_the_failsafe_and_recovers() {
         lost.contains("t=2.000 s"),
         "at the first unanswered period: {lost}"
     );
+    // back when the controller is (0.3 s of its own wall time after its last answer:
+    // it answers the newest period it has read, however far the failsafe ran ahead)
+    let back = ann
+        .iter()
+        .find(|a| a.contains("controller back after"))
+        .unwrap_or_else(|| panic!("{ann:?}"));
+    let outage_ms: f64 = back
+        .split("after ")
+        .nth(1)
+        .and_then(|s| s.split(" ms").next())
+        .and_then(|s| s.parse().ok())
+        .unwrap();
+    assert!(
+        (295.0..=700.0).contains(&outage_ms),
+        "outage of {outage_ms} ms for 0.3 s of silence: {back}"
+    );
     // every period was answered: by the controller or by the failsafe
     let fs = g["stats"]["failsafe_commands"].as_u64().unwrap();
     let base = g["stats"]["baselines"].as_u64().unwrap();

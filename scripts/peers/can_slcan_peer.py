@@ -24,7 +24,8 @@ TCP `socket://HOST:PORT` or a pty path) and cantools with the same DBC.
       emulator directly: SYNC (5-byte form) after each answer, resent after 100 ms. --tap
       copies every frame it receives and sends to a second link (a tee into a monitoring
       gateway). --silent-at-step: from that step on, stop answering for S s of wall time
-      (the controller-silence failsafe test), then resume. Ends on the emulator's stopped
+      (the controller-silence failsafe test), then resume on its own clock: answer the newest
+      period read (proof of life), drop the backlog, go on. Ends on the emulator's stopped
       heartbeat (0x702, 0x04) or 5 s of silence. Writes JSON: answered, steps seen, the
       silence window (wall times, steps) and frames it got from the gateway by id.
       --fd-at-step K: at step K, also send four CAN FD frames to the tap (two on DBC
@@ -189,7 +190,18 @@ def controller(args):
     def sync(k):
         send(can.Message(arbitration_id=0x080, data=bytes([1 + k % 240]) + k.to_bytes(4, "little"), is_extended_id=False))
 
+    def answer(a, r, k):
+        nonlocal answered
+        vs = -11.0 * a["Elevation"] - 11.0 * r["ElevationRate"]
+        vd = -10.0 * a["Pitch"] - 3.3 * r["PitchRate"]
+        vf = max(-12.0, min(12.0, (vs + vd) / 2))
+        vb = max(-12.0, min(12.0, (vs - vd) / 2))
+        data = cmd.encode({"FrontMotor": vf, "BackMotor": vb, "Step": int(k) % 65536})
+        send(can.Message(arbitration_id=cmd.frame_id, data=data, is_extended_id=False))
+        answered += 1
+
     got = {}
+    newest = None  # the newest (Angles, Rates, step) read while silent
     step, answered, seen = 0, 0, 0
     last_k = None
     from_gateway = {}
@@ -205,6 +217,20 @@ def controller(args):
             if now - last_hb > 0.1:
                 send(can.Message(arbitration_id=0x703, data=[0x05], is_extended_id=False))
                 last_hb = now
+            if silent is not None and "end_wall_s" not in silence and now - silent[0] >= args.silent_s:
+                # Back on our own clock, not on the next frame we read: in lockstep the
+                # gateway's failsafe runs the periods faster than this loop reads them,
+                # so the frames in the buffers are far behind. Answer the newest period
+                # read (proof of life: the gateway leaves the failsafe on any command,
+                # counting a stale one as stale), then drop the backlog and go on.
+                silence.update({"end_wall_s": now, "end_step": newest[2] if newest else silent[1]})
+                if newest is not None:
+                    answer(*newest)
+                t_drain = time.time()
+                bus.serialPortOrig.reset_input_buffer()
+                bus._buffer.clear()
+                got.clear()
+                silence["drain_s"] = time.time() - t_drain
             msg = bus.recv(timeout=0.05)
             now = time.time()
             if msg is None:
@@ -260,22 +286,10 @@ def controller(args):
                 silent = (now, k)
                 silence = {"start_wall_s": now, "start_step": k}
             if silent is not None and "end_wall_s" not in silence:
-                if now - silent[0] < args.silent_s:
-                    silence["measurements_during"] = silence.get("measurements_during", 0) + 1
-                    continue
-                silence.update({"end_wall_s": now, "end_step": k})
-                # drop what piled up while silent: answer the current period only
-                bus.serialPortOrig.reset_input_buffer()
-                bus._buffer.clear()
-                got.clear()
+                silence["measurements_during"] = silence.get("measurements_during", 0) + 1
+                newest = (a, r, k)
                 continue
-            vs = -11.0 * a["Elevation"] - 11.0 * r["ElevationRate"]
-            vd = -10.0 * a["Pitch"] - 3.3 * r["PitchRate"]
-            vf = max(-12.0, min(12.0, (vs + vd) / 2))
-            vb = max(-12.0, min(12.0, (vs - vd) / 2))
-            data = cmd.encode({"FrontMotor": vf, "BackMotor": vb, "Step": int(k) % 65536})
-            send(can.Message(arbitration_id=cmd.frame_id, data=data, is_extended_id=False))
-            answered += 1
+            answer(a, r, k)
             if args.master:
                 step += 1
                 sync(step)
