@@ -5,7 +5,8 @@
 //! (assembly, every solve, recovery, certificate), the Rust time of its LMI solves alone
 //! (assembly + Clarabel), and cvxpy + Clarabel's `prob.solve` time on the same problems
 //! exported to the neutral JSON form (scripts/peers/solve_lmi.py), with the ratio. Random
-//! plants have 4, 8, 16 and 24 states; the iterative strategy is capped at 3 iterations on
+//! plants have 4, 8, 16 and 24 states (seed 100 + n, or the next designable seed, see
+//! `designable_random_plant`); the iterative strategy is capped at 3 iterations on
 //! them (a full run is hundreds of solves). A solve cvxpy fails on (status other than
 //! optimal / optimal_inaccurate, e.g. Clarabel's InsufficientProgress raised as SolverError)
 //! still counts with the time of its failed attempt, and the row says how many failed.
@@ -25,6 +26,32 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// The bench's random plant with `n` states: seed 100 + n, or, if (2.27) cannot be
+/// designed for it (seed 104: an unstable pair nearly uncontrollable from the one input,
+/// infeasible for every γ, see docs/benchmarks.md), the first of 200 + n, 300 + n, … whose
+/// nominal design succeeds. Each seed passed over is printed with the reason.
+fn designable_random_plant(n: usize) -> DesignModel {
+    let mut opts = DesignOptions::default();
+    opts.iterative.max_iterations = 3;
+    for k in 1..=10u64 {
+        let seed = 100 * k + n as u64;
+        let dm = random_design_plant(n, seed);
+        match design(&dm, "random", Strategy::Nominal, &opts) {
+            Ok(_) => {
+                if k > 1 {
+                    println!("random-{n}: seed {seed}");
+                }
+                return dm;
+            }
+            Err(e) => println!(
+                "random-{n}: seed {seed} passed over (nominal design: {})",
+                e.to_string().chars().take(120).collect::<String>()
+            ),
+        }
+    }
+    panic!("no designable random plant with {n} states in 10 seeds");
+}
+
 fn main() {
     // `cargo bench` passes --bench; run only when invoked as a benchmark.
     if std::env::args().any(|a| a == "--list") {
@@ -42,13 +69,17 @@ fn main() {
             .iter()
             .map(|p| (p.to_string(), builtin(p).unwrap().design_model()))
             .collect();
-    for n in [4, 8, 16, 24] {
-        plants.push((
-            format!("random-{n}"),
-            random_design_plant(n, 100 + n as u64),
-        ));
-    }
     let only = std::env::var("FTC_BENCH_ONLY").ok();
+    for n in [4, 8, 16, 24] {
+        let name = format!("random-{n}");
+        if only
+            .as_deref()
+            .is_some_and(|o| !o.starts_with(&name) && o.contains("random"))
+        {
+            continue;
+        }
+        plants.push((name, designable_random_plant(n)));
+    }
     for (name, dm) in &plants {
         for s in [
             Strategy::Nominal,
