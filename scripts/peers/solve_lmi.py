@@ -12,7 +12,9 @@ Usage:
 
 RESULT.json maps each input's file stem to
     {"name": ..., "n": ..., "CLARABEL": {"status", "objective", "x", "solve_time_s",
-     "min_slack"}, "SCS": {...}}
+     "solver_time_s", "iterations", "min_slack"}, "SCS": {...}}
+(solve_time_s: the whole prob.solve, cvxpy's compilation included; solver_time_s and
+iterations: the solver's own, from cvxpy's SolverStats)
 (status "solver_error" with a "message" when cvxpy raised SolverError; solve_time_s is then
 the time of the failed attempt)
 where objective = c.x + constant at the returned x (null if the solve failed), and
@@ -146,6 +148,9 @@ def solve_one(problem, solver):
         "cvxpy_value": float(prob.value),
         "x": xv.tolist(),
         "solve_time_s": elapsed,
+        # the solver's own share of it, and its iterations (cvxpy's SolverStats)
+        "solver_time_s": prob.solver_stats.solve_time,
+        "iterations": prob.solver_stats.num_iters,
         "min_slack": min((f(xv) for f in checks), default=0.0),
     }
 

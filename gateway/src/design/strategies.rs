@@ -546,22 +546,24 @@ fn controller_after_regularised_p1(
     Ok((d.K_known.clone(), g_prev, (Q, X, Y)))
 }
 
-/// Whether P1 (4.31) of the first iteration is solvable with this baseline (exported first).
+/// P1 (4.31) of the first iteration with this baseline (exported first): its solution if
+/// it is solvable (the design's P1 j=1, recorded by the caller's first iteration, so it is
+/// solved once), `None` if not.
 fn p1_feasible(
     ctx: &mut Ctx<'_>,
     d: &IterationData<'_>,
     P0: &DMatrix<f64>,
     g0: f64,
-) -> Result<bool, DesignError> {
+) -> Result<Option<(lmis::IterativeObserverStep, Solution)>, DesignError> {
     let p1 = lmis::iterative_observer_step(d, P0, g0).map_err(ctx.model("P1 j=1"))?;
     ctx.export(&format!("P1 j=1 at γ₀ = {g0:.4e}"), &p1.problem);
     match p1.problem.solve(&ctx.settings) {
-        Ok(_) => Ok(true),
+        Ok(sol) => Ok(Some((p1, sol))),
         Err(
             SolveError::Infeasible { .. }
             | SolveError::NumericalInaccuracy { .. }
             | SolveError::IterationLimit { .. },
-        ) => Ok(false),
+        ) => Ok(None),
         Err(e) => Err(DesignError::Solve {
             strategy: ctx.strategy.name().into(),
             step: "P1 j=1".into(),
@@ -1527,7 +1529,7 @@ pub fn design_with(
                 let sol = ctx.regularised_at(bstep, bp, bopt, rsf.gamma, rsf.P, rsf.X, g0)?;
                 let K0 = rsf.gain(&sol).map_err(ctx.model(step0))?;
                 let P0 = sol.matrix(rsf.P).map_err(ctx.model(step0))?;
-                if p1_feasible(
+                if let Some(first_p1) = p1_feasible(
                     &mut ctx,
                     &IterationData {
                         K_known: &K0,
@@ -1536,7 +1538,7 @@ pub fn design_with(
                     &P0,
                     g0,
                 )? {
-                    baseline = Some((K0, P0, g0));
+                    baseline = Some((K0, P0, g0, Some(first_p1)));
                     break;
                 }
                 if joint.is_some() {
@@ -1593,7 +1595,7 @@ pub fn design_with(
                     }
                 }
             }
-            let (K0, P0, g0) = baseline.ok_or_else(|| {
+            let (K0, P0, g0, mut first_p1) = baseline.ok_or_else(|| {
                 ctx.unsupported(format!(
                     "P1 (4.31) stayed infeasible up to γ₀ = {:.4e} with a baseline of (4.20) satisfying the P1 observer sub-block",
                     g0 / 2.0
@@ -1632,8 +1634,20 @@ pub fn design_with(
                     region: opts.observer_region(),
                 };
                 let s1 = format!("P1 j={j}");
-                let p1 = lmis::iterative_observer_step(&d, &P, g_prev).map_err(ctx.model(&s1))?;
-                let sol1 = ctx.solve(&s1, &p1.problem)?;
+                // P1 of the first iteration was solved with the baseline (K₀, P₀, γ₀) when
+                // checking its feasibility: the same problem, not solved twice.
+                let (p1, sol1) = match first_p1.take() {
+                    Some((p1, sol1)) => {
+                        ctx.record(&s1, &p1.problem, &sol1);
+                        (p1, sol1)
+                    }
+                    None => {
+                        let p1 = lmis::iterative_observer_step(&d, &P, g_prev)
+                            .map_err(ctx.model(&s1))?;
+                        let sol1 = ctx.solve(&s1, &p1.problem)?;
+                        (p1, sol1)
+                    }
+                };
                 last_p1 = Some((j, p1.clone(), sol1.clone(), K_known.clone(), g_prev));
                 let Q = sol1.matrix(p1.Q).map_err(ctx.model(&s1))?;
                 let X = sol1.matrix(p1.X).map_err(ctx.model(&s1))?;
