@@ -72,10 +72,11 @@ fn main() {
     let only = std::env::var("FTC_BENCH_ONLY").ok();
     for n in [4, 8, 16, 24] {
         let name = format!("random-{n}");
-        if only
-            .as_deref()
-            .is_some_and(|o| !o.starts_with(&name) && o.contains("random"))
-        {
+        // (picking the seed designs the plant: only for rows the filter keeps)
+        let kept = only.as_deref().is_none_or(|o| {
+            o == name || o.starts_with(&format!("{name}/")) || Strategy::parse(o).is_some()
+        });
+        if !kept {
             continue;
         }
         plants.push((name, designable_random_plant(n)));
