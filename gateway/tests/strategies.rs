@@ -173,6 +173,48 @@ fn iterative_designs_the_motivating_example_above_its_p1_threshold() {
     }
 }
 
+/// The helicopter's (4.20) baseline has min γ ≈ 0, so γ₀ is the γ floor: P2 is not
+/// solved (it could only chase γ below the floor; it used to take 36 and 181 interior-point
+/// iterations and return a larger γ), and P1 of the first iteration is the feasibility
+/// check's solve, recorded once. The design still certifies.
+#[test]
+fn iterative_at_the_gamma_floor_skips_p2_and_solves_p1_once() {
+    let d = designed("helicopter", Strategy::Iterative);
+    let r = &d.report;
+    let floor = DesignOptions::default().gamma_floor();
+    assert!(
+        (r.gamma["baseline"] - floor).abs() <= 1e-12 * floor,
+        "{:?}",
+        r.gamma
+    );
+    assert!(
+        r.notes.iter().any(|n| n.contains("is at the γ floor")),
+        "{:?}",
+        r.notes
+    );
+    let steps: Vec<&str> = d.problems.iter().map(|p| p.step.as_str()).collect();
+    assert!(!steps.iter().any(|s| s.starts_with("P2 ")), "{steps:?}");
+    assert_eq!(
+        steps.iter().filter(|s| **s == "P1 j=1").count(),
+        1,
+        "{steps:?}"
+    );
+    assert!(
+        r.iterations.iter().all(|it| it.gamma == floor),
+        "{:?}",
+        r.iterations
+    );
+    let c = &r.certificate;
+    assert!(c.hurwitz && c.max_real_eigenvalue < 0.0);
+    for (k, g) in &c.claimed {
+        assert!(
+            c.hinf[k] <= g * (1.0 + 1e-6),
+            "‖{k}‖∞ = {} > {g}",
+            c.hinf[k]
+        );
+    }
+}
+
 #[test]
 fn iterative_confines_the_asuio_poles_to_the_observer_region() {
     // observer_region applies to P1's (Q, X, Y) (Lemma 1.3 on QN_o); P2 does not see it,

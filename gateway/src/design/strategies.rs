@@ -502,14 +502,18 @@ fn controller_after_regularised_p1(
         *bi = reg.scalar(*v).map_err(ctx.model(&s1))?;
     }
     let s2 = format!("P2 j={j} (after the regularised P1)");
-    let p2 = lmis::iterative_controller_step(d, &Q, &X, &Y, b).map_err(ctx.model(&s2))?;
-    ctx.export(&s2, &p2.problem);
     let kept = |why: String, notes: &mut Vec<String>| {
         notes.push(format!(
             "{s2}: {why}; kept K_known of iteration {} with γ = {g_prev:.6} ((4.31) holds there at M = 0)",
             j.saturating_sub(1)
         ));
     };
+    if at_gamma_floor(g_prev, ctx.opts.gamma_floor()) {
+        kept("not solved, γ⁽ʲ⁻¹⁾ is at the γ floor".into(), notes);
+        return Ok((d.K_known.clone(), g_prev, (Q, X, Y)));
+    }
+    let p2 = lmis::iterative_controller_step(d, &Q, &X, &Y, b).map_err(ctx.model(&s2))?;
+    ctx.export(&s2, &p2.problem);
     match p2.problem.solve(&ctx.settings) {
         Ok(sol2) => {
             ctx.record(&s2, &p2.problem, &sol2);
@@ -544,6 +548,13 @@ fn controller_after_regularised_p1(
         }
     }
     Ok((d.K_known.clone(), g_prev, (Q, X, Y)))
+}
+
+/// Whether the iterative strategy's γ⁽ʲ⁻¹⁾ sits at the γ floor (`DesignOptions::gamma_floor`,
+/// where the regularised baseline is fixed when its min-γ optimum is below it): P2 is then
+/// not solved, since it could only push γ below the floor.
+fn at_gamma_floor(g_prev: f64, floor: f64) -> bool {
+    g_prev <= floor * (1.0 + 1e-9)
 }
 
 /// P1 (4.31) of the first iteration with this baseline (exported first): its solution if
@@ -1657,6 +1668,22 @@ pub fn design_with(
                     .iter()
                     .map(|v| sol1.scalar(*v).unwrap_or(f64::NAN))
                     .collect();
+                if at_gamma_floor(g_prev, opts.gamma_floor()) {
+                    // γ⁽ʲ⁻¹⁾ is the floor, the smallest γ any design here is fixed at (a
+                    // min-γ optimum of ~0: γ → 0 buys nothing but unbounded gains). P2 could
+                    // only chase γ below it; the helicopter's did for 36 and 181 interior-
+                    // point iterations and returned a larger γ both times. Stop here; by
+                    // Prop. 2 (4.31) holds with K_known, P⁽ʲ⁻¹⁾ and γ⁽ʲ⁻¹⁾.
+                    notes.push(format!("γ⁽ʲ⁻¹⁾ = {g_prev:.6} is at the γ floor: P2 of iteration {j} not solved, the iteration stops (Prop. 2 keeps K_known)"));
+                    iterations.push(IterationRecord {
+                        j,
+                        gamma: g_prev,
+                        betas: b,
+                        change: 0.0,
+                    });
+                    last = Some((Q, X, Y));
+                    break;
+                }
                 let s2 = format!("P2 j={j}");
                 let p2 =
                     lmis::iterative_controller_step(&d, &Q, &X, &Y, [b[0], b[1], b[2], b[3], b[4]])
