@@ -550,6 +550,50 @@ fn controller_after_regularised_p1(
     Ok((d.K_known.clone(), g_prev, (Q, X, Y)))
 }
 
+/// P2 of iteration `j` on the min-Σβ path: `(γ⁽ʲ⁾, P⁽ʲ⁾, M⁽ʲ⁾)` if accepted. Prop. 2:
+/// (M = 0, P⁽ʲ⁻¹⁾, γ⁽ʲ⁻¹⁾) is feasible for P2, so γ⁽ʲ⁾ ≤ γ⁽ʲ⁻¹⁾. A solver that stalls (γ
+/// tiny against β ~ 1e5 is badly scaled) may return a worse point or fail; then `None`
+/// (with a note): the previous iterate is kept and the loop stops.
+#[allow(clippy::type_complexity)]
+fn solve_p2(
+    ctx: &mut Ctx<'_>,
+    notes: &mut Vec<String>,
+    p2: &lmis::IterativeControllerStep,
+    s2: &str,
+    j: usize,
+    g_prev: f64,
+) -> Result<Option<(f64, DMatrix<f64>, DMatrix<f64>)>, DesignError> {
+    match p2.problem.solve(&ctx.settings) {
+        Ok(sol2) => {
+            ctx.record(s2, &p2.problem, &sol2);
+            let g = sol2.scalar(p2.gamma).map_err(ctx.model(s2))?;
+            if g <= g_prev {
+                let Pj = sol2.matrix(p2.P).map_err(ctx.model(s2))?;
+                let Mj = sol2.matrix(p2.M).map_err(ctx.model(s2))?;
+                Ok(Some((g, Pj, Mj)))
+            } else {
+                notes.push(format!("P2 of iteration {j} returned γ = {g:.6} > γ⁽ʲ⁻¹⁾ = {g_prev:.6} ({}); kept the previous iterate (Prop. 2)", sol2.info.status));
+                Ok(None)
+            }
+        }
+        Err(
+            e @ (SolveError::NumericalInaccuracy { .. }
+            | SolveError::IterationLimit { .. }
+            | SolveError::Infeasible { .. }),
+        ) => {
+            notes.push(format!(
+                "P2 of iteration {j} failed ({e}); kept the previous iterate (Prop. 2)"
+            ));
+            Ok(None)
+        }
+        Err(e) => Err(DesignError::Solve {
+            strategy: ctx.strategy.name().into(),
+            step: s2.into(),
+            cause: Box::new(e),
+        }),
+    }
+}
+
 /// Whether the iterative strategy's γ⁽ʲ⁻¹⁾ sits at the γ floor (`DesignOptions::gamma_floor`,
 /// where the regularised baseline is fixed when its min-γ optimum is below it): P2 is then
 /// not solved, since it could only push γ below the floor.
@@ -1668,60 +1712,20 @@ pub fn design_with(
                     .iter()
                     .map(|v| sol1.scalar(*v).unwrap_or(f64::NAN))
                     .collect();
-                if at_gamma_floor(g_prev, opts.gamma_floor()) {
-                    // γ⁽ʲ⁻¹⁾ is the floor, the smallest γ any design here is fixed at (a
-                    // min-γ optimum of ~0: γ → 0 buys nothing but unbounded gains). P2 could
-                    // only chase γ below it; the helicopter's did for 36 and 181 interior-
-                    // point iterations and returned a larger γ both times. Stop here; by
-                    // Prop. 2 (4.31) holds with K_known, P⁽ʲ⁻¹⁾ and γ⁽ʲ⁻¹⁾.
-                    notes.push(format!("γ⁽ʲ⁻¹⁾ = {g_prev:.6} is at the γ floor: P2 of iteration {j} not solved, the iteration stops (Prop. 2 keeps K_known)"));
-                    iterations.push(IterationRecord {
-                        j,
-                        gamma: g_prev,
-                        betas: b,
-                        change: 0.0,
-                    });
-                    last = Some((Q, X, Y));
-                    break;
-                }
                 let s2 = format!("P2 j={j}");
                 let p2 =
                     lmis::iterative_controller_step(&d, &Q, &X, &Y, [b[0], b[1], b[2], b[3], b[4]])
                         .map_err(ctx.model(&s2))?;
-                // Prop. 2: (M = 0, P⁽ʲ⁻¹⁾, γ⁽ʲ⁻¹⁾) is feasible for P2, so γ⁽ʲ⁾ ≤ γ⁽ʲ⁻¹⁾.
-                // A solver that stalls (γ tiny against β ~ 1e5 is badly scaled) may return a
-                // worse point or fail; then the previous iterate is kept and the loop stops.
-                ctx.export(&s2, &p2.problem);
-                let accepted = match p2.problem.solve(&ctx.settings) {
-                    Ok(sol2) => {
-                        ctx.record(&s2, &p2.problem, &sol2);
-                        let g = sol2.scalar(p2.gamma).map_err(ctx.model(&s2))?;
-                        if g <= g_prev {
-                            let Pj = sol2.matrix(p2.P).map_err(ctx.model(&s2))?;
-                            let Mj = sol2.matrix(p2.M).map_err(ctx.model(&s2))?;
-                            Some((g, Pj, Mj))
-                        } else {
-                            notes.push(format!("P2 of iteration {j} returned γ = {g:.6} > γ⁽ʲ⁻¹⁾ = {g_prev:.6} ({}); kept the previous iterate (Prop. 2)", sol2.info.status));
-                            None
-                        }
-                    }
-                    Err(
-                        e @ (SolveError::NumericalInaccuracy { .. }
-                        | SolveError::IterationLimit { .. }
-                        | SolveError::Infeasible { .. }),
-                    ) => {
-                        notes.push(format!(
-                            "P2 of iteration {j} failed ({e}); kept the previous iterate (Prop. 2)"
-                        ));
-                        None
-                    }
-                    Err(e) => {
-                        return Err(DesignError::Solve {
-                            strategy: strategy.name().into(),
-                            step: s2,
-                            cause: Box::new(e),
-                        })
-                    }
+                // At the γ floor, the smallest γ any design here is fixed at (a min-γ
+                // optimum of ~0: γ → 0 buys nothing but unbounded gains), P2 could only
+                // chase γ below it; the helicopter's did for 36 and 181 interior-point
+                // iterations and returned a larger γ both times. It is not solved there.
+                let accepted = if at_gamma_floor(g_prev, opts.gamma_floor()) {
+                    notes.push(format!("γ⁽ʲ⁻¹⁾ = {g_prev:.6} is at the γ floor: P2 of iteration {j} not solved, the iteration stops (Prop. 2 keeps K_known)"));
+                    None
+                } else {
+                    ctx.export(&s2, &p2.problem);
+                    solve_p2(&mut ctx, &mut notes, &p2, &s2, j, g_prev)?
                 };
                 let Some((g, Pj, Mj)) = accepted else {
                     iterations.push(IterationRecord {
