@@ -921,6 +921,22 @@ fn monitor_over_can_estimates_a_python_can_loop_and_never_commands() {
     );
 }
 
+/// The announcement containing `lead` (e.g. "controller back after ") and the number of
+/// milliseconds that follows it.
+fn announced_ms<'a>(ann: &'a [String], lead: &str) -> (&'a str, f64) {
+    let a = ann
+        .iter()
+        .find(|a| a.contains(lead))
+        .unwrap_or_else(|| panic!("no announcement with {lead:?}: {ann:?}"));
+    let ms = a
+        .split(lead)
+        .nth(1)
+        .and_then(|s| s.split(" ms").next())
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no milliseconds after {lead:?}: {a}"));
+    (a, ms)
+}
+
 /// Augment over CAN, the controller falls silent at step 2000 for 0.3 s (wall time): after
 /// `timeout_periods` (200 ms) the gateway answers the waiting period with the failsafe
 /// (hold) and every period after it, then the controller's first command ends it.
@@ -1010,16 +1026,7 @@ fn augment_controller_silence_over_can_enters_the_failsafe_and_recovers() {
     assert_eq!(g["controller_failsafe_recoveries"], 1, "{g}");
     assert_eq!(g["failsafe_entries"], 0, "the plant side stayed up: {g}");
     let ann: Vec<String> = serde_json::from_value(g["announcements"].clone()).unwrap();
-    let lost = ann
-        .iter()
-        .find(|a| a.contains("no controller command for"))
-        .unwrap_or_else(|| panic!("{ann:?}"));
-    let silent_ms: f64 = lost
-        .split("for ")
-        .nth(1)
-        .and_then(|s| s.split(" ms").next())
-        .and_then(|s| s.parse().ok())
-        .unwrap();
+    let (lost, silent_ms) = announced_ms(&ann, "no controller command for ");
     // the timeout is 200 periods of 1 ms (wall time while the period waits)
     assert!(
         (200.0..=260.0).contains(&silent_ms),
@@ -1031,16 +1038,7 @@ fn augment_controller_silence_over_can_enters_the_failsafe_and_recovers() {
     );
     // back when the controller is (0.3 s of its own wall time after its last answer:
     // it answers the newest period it has read, however far the failsafe ran ahead)
-    let back = ann
-        .iter()
-        .find(|a| a.contains("controller back after"))
-        .unwrap_or_else(|| panic!("{ann:?}"));
-    let outage_ms: f64 = back
-        .split("after ")
-        .nth(1)
-        .and_then(|s| s.split(" ms").next())
-        .and_then(|s| s.parse().ok())
-        .unwrap();
+    let (back, outage_ms) = announced_ms(&ann, "controller back after ");
     assert!(
         (295.0..=700.0).contains(&outage_ms),
         "outage of {outage_ms} ms for 0.3 s of silence: {back}"
