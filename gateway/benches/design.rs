@@ -17,14 +17,9 @@ use ftc_gateway::design::{design, Design, DesignOptions, Strategy};
 use ftc_gateway::lmi::testbed::random_design_plant;
 use plants::design::DesignModel;
 use plants::models::builtin;
-use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Instant;
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
-}
+mod common;
 
 /// The bench's random plant with `n` states: seed 100 + n, or, if (2.27) cannot be
 /// designed for it (seed 104: an unstable pair nearly uncontrollable from the one input,
@@ -57,10 +52,7 @@ fn main() {
     if std::env::args().any(|a| a == "--list") {
         return;
     }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let python = std::env::var_os("FTC_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join(".venv/bin/python"));
+    let (root, python) = common::root_and_python();
     let dir = std::env::temp_dir().join(format!("ftc-bench-design-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let mut rows = Vec::new();
@@ -129,87 +121,12 @@ fn main() {
                 );
                 continue;
             };
-            let rust_solves: f64 = d
-                .problems
-                .iter()
-                .map(|p| p.info.solve_time_s + p.info.build_time_s)
-                .sum();
-            let files: Vec<PathBuf> = d
-                .problems
-                .iter()
-                .enumerate()
-                .map(|(i, p)| {
-                    let f = dir.join(format!("{name}-{s}-{i:03}.json"));
-                    std::fs::write(&f, p.problem.to_json()).unwrap();
-                    f
-                })
-                .collect();
-            let out = dir.join(format!("{name}-{s}-result.json"));
-            let status = Command::new(&python)
-                .arg(root.join("scripts/peers/solve_lmi.py"))
-                .args(["--solvers", "CLARABEL", "--out"])
-                .arg(&out)
-                .args(&files)
-                .env("OPENBLAS_NUM_THREADS", "1")
-                .output();
-            // (sum of cvxpy solve times, failed solves); NaN if the script failed or a time
-            // is missing.
-            let (cvx, cvx_failed): (f64, usize) = match status {
-                Ok(o) if o.status.success() => {
-                    let v: serde_json::Value =
-                        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-                    let r: Vec<&serde_json::Value> = v
-                        .as_object()
-                        .unwrap()
-                        .values()
-                        .map(|r| &r["CLARABEL"])
-                        .collect();
-                    let failed = r
-                        .iter()
-                        .filter(|c| {
-                            !matches!(c["status"].as_str(), Some("optimal" | "optimal_inaccurate"))
-                        })
-                        .count();
-                    let t = r
-                        .iter()
-                        .map(|c| c["solve_time_s"].as_f64().unwrap_or(f64::NAN))
-                        .sum();
-                    (t, failed)
-                }
-                Ok(o) => {
-                    eprintln!(
-                        "{name} {s}: solve_lmi.py failed: {}",
-                        String::from_utf8_lossy(&o.stderr)
-                    );
-                    (f64::NAN, 0)
-                }
-                Err(e) => {
-                    eprintln!("{name} {s}: cannot run {}: {e}", python.display());
-                    (f64::NAN, 0)
-                }
-            };
-            let failed = if cvx_failed > 0 {
-                format!(" ({cvx_failed} failed)")
-            } else {
-                String::new()
-            };
-            let row = format!(
-                "| {name} | {s} | {} | {} | {:.1} | {:.1} | {:.1}{failed} | {:.1}× |",
-                dm.n(),
-                d.problems.len(),
-                1e3 * median(times),
-                1e3 * rust_solves,
-                1e3 * cvx,
-                cvx / rust_solves
-            );
+            let cvx = common::cvxpy_s(&root, &python, &dir, &format!("{name}-{s}"), &d);
+            let row = common::row(name, s.name(), &d, dm.n(), times, cvx);
             println!("{row}");
             rows.push(row);
         }
     }
-    println!("\n| plant | strategy | n | LMI solves | Rust design (median, ms) | Rust LMIs (ms) | cvxpy+Clarabel same LMIs (ms) | cvxpy / Rust |");
-    println!("|---|---|---|---|---|---|---|---|");
-    for r in rows {
-        println!("{r}");
-    }
+    common::print_table(&rows);
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -29,9 +29,9 @@ use plants::design::DesignModel;
 use plants::models::builtin;
 use plants::time::SimTime;
 use std::hint::black_box;
-use std::path::{Path, PathBuf};
-use std::process::Command;
 use std::time::Instant;
+
+mod common;
 
 /// A seeded random plant for chapter 5 (m = 1, matched fault, one sensor fault,
 /// ΔA = M₀F₀N₀ with M₀ = N₀ = 0.1·I): the first seed that meets Assumptions 5.1–5.5, has a
@@ -136,16 +136,8 @@ fn random_ch6_plant(n: usize) -> (DesignModel, Option<String>, Option<(Design, f
     (last.unwrap(), why, None)
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    v[v.len() / 2]
-}
-
 fn design_table() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let python = std::env::var_os("FTC_PYTHON")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| root.join(".venv/bin/python"));
+    let (root, python) = common::root_and_python();
     let dir = std::env::temp_dir().join(format!("ftc-bench-ch57-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let mut cases: Vec<(String, DesignModel, Strategy)> = vec![
@@ -253,77 +245,12 @@ fn design_table() {
             rows.push(row);
             continue;
         };
-        let rust_solves: f64 = d
-            .problems
-            .iter()
-            .map(|p| p.info.solve_time_s + p.info.build_time_s)
-            .sum();
-        let files: Vec<PathBuf> = d
-            .problems
-            .iter()
-            .enumerate()
-            .map(|(i, p)| {
-                let f = dir.join(format!("{name}-{s}-{i:03}.json"));
-                std::fs::write(&f, p.problem.to_json()).unwrap();
-                f
-            })
-            .collect();
-        let out = dir.join(format!("{name}-{s}-result.json"));
-        let status = Command::new(&python)
-            .arg(root.join("scripts/peers/solve_lmi.py"))
-            .args(["--solvers", "CLARABEL", "--out"])
-            .arg(&out)
-            .args(&files)
-            .env("OPENBLAS_NUM_THREADS", "1")
-            .output();
-        let cvx: f64 = match status {
-            Ok(o) if o.status.success() => {
-                let v: serde_json::Value =
-                    serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-                let obj = v.as_object().unwrap();
-                for (k, r) in obj {
-                    if r["CLARABEL"]["solve_time_s"].as_f64().is_none() {
-                        println!(
-                            "cvxpy did not solve {name} {s} {k}: {}",
-                            r["CLARABEL"]["status"]
-                        );
-                    }
-                }
-                obj.values()
-                    .map(|r| r["CLARABEL"]["solve_time_s"].as_f64().unwrap_or(f64::NAN))
-                    .sum()
-            }
-            Ok(o) => {
-                let err = String::from_utf8_lossy(&o.stderr);
-                println!(
-                    "cvxpy peer failed for {name} {s}: {}",
-                    err.lines().last().unwrap_or("")
-                );
-                f64::NAN
-            }
-            Err(e) => {
-                // cargo runs benches in gateway/: a relative FTC_PYTHON resolves there.
-                println!("cvxpy peer not started ({}): {e}", python.display());
-                f64::NAN
-            }
-        };
-        let row = format!(
-            "| {name} | {s} | {} | {} | {:.1} | {:.1} | {:.1} | {:.1}× |",
-            dm.n(),
-            d.problems.len(),
-            1e3 * median(times),
-            1e3 * rust_solves,
-            1e3 * cvx,
-            cvx / rust_solves
-        );
+        let cvx = common::cvxpy_s(&root, &python, &dir, &format!("{name}-{s}"), &d);
+        let row = common::row(name, s.name(), &d, dm.n(), times, cvx);
         println!("{row}");
         rows.push(row);
     }
-    println!("\n| plant | strategy | n | LMI solves | Rust design (median, ms) | Rust LMIs (ms) | cvxpy+Clarabel same LMIs (ms) | cvxpy / Rust |");
-    println!("|---|---|---|---|---|---|---|---|");
-    for r in rows {
-        println!("{r}");
-    }
+    common::print_table(&rows);
     std::fs::remove_dir_all(&dir).ok();
 }
 
