@@ -873,6 +873,30 @@ pub(super) struct Controller {
     Dw: DMatrix<f64>,
 }
 
+/// The robust state-feedback synthesis ((2.27), (3.43) and (4.20) are the same LMI) on the
+/// design model with disturbance matrix `Dw`, solved for min γ: (problem, optimum, γ*).
+fn min_gamma_state_feedback(
+    ctx: &mut Ctx<'_>,
+    step: &str,
+    Dw: &DMatrix<f64>,
+    Cx: &DMatrix<f64>,
+) -> Result<(lmis::RobustStateFeedback, Solution, f64), DesignError> {
+    let dm = ctx.dm;
+    let rsf = lmis::robust_state_feedback(
+        step,
+        &dm.A,
+        &dm.B,
+        Dw,
+        ctx.unc.as_ref(),
+        Cx,
+        ctx.opts.margin(),
+    )
+    .map_err(ctx.model(step))?;
+    let opt = ctx.solve(step, &rsf.problem)?;
+    let g_star = opt.scalar(rsf.gamma).map_err(ctx.model(step))?;
+    Ok((rsf, opt, g_star))
+}
+
 /// (2.27): min γ, then regularised at γ = (1 + slack)γ* maximising λ_min(P).
 pub(super) fn design_controller(
     ctx: &mut Ctx<'_>,
@@ -880,19 +904,7 @@ pub(super) fn design_controller(
     Dw: DMatrix<f64>,
     Cx: &DMatrix<f64>,
 ) -> Result<Controller, DesignError> {
-    let dm = ctx.dm;
-    let rsf = lmis::robust_state_feedback(
-        step,
-        &dm.A,
-        &dm.B,
-        &Dw,
-        ctx.unc.as_ref(),
-        Cx,
-        ctx.opts.margin(),
-    )
-    .map_err(ctx.model(step))?;
-    let opt = ctx.solve(step, &rsf.problem)?;
-    let gamma_optimal = opt.scalar(rsf.gamma).map_err(ctx.model(step))?;
+    let (rsf, opt, gamma_optimal) = min_gamma_state_feedback(ctx, step, &Dw, Cx)?;
     let sol = ctx.regularised(step, &rsf.problem, &opt, rsf.gamma, rsf.P, rsf.X)?;
     Ok(Controller {
         K: rsf.gain(&sol).map_err(ctx.model(step))?,
@@ -1387,18 +1399,7 @@ pub fn design_with(
             let Ce = opts.ce(aug.ne())?;
             let Dw = aug.Dtilde.clone();
             let step1 = "step 1 controller (3.43)";
-            let rsf = lmis::robust_state_feedback(
-                step1,
-                &dm.A,
-                &dm.B,
-                &Dw,
-                ctx.unc.as_ref(),
-                &Cx,
-                opts.margin(),
-            )
-            .map_err(ctx.model(step1))?;
-            let opt = ctx.solve(step1, &rsf.problem)?;
-            let g_star = opt.scalar(rsf.gamma).map_err(ctx.model(step1))?;
+            let (rsf, opt, g_star) = min_gamma_state_feedback(&mut ctx, step1, &Dw, &Cx)?;
             gamma_optimal.insert("controller".to_string(), g_star);
             let mut search: Vec<(f64, bool)> = Vec::new();
             let found = match opts.sequential_gamma {
@@ -1543,18 +1544,7 @@ pub fn design_with(
             // regularised optimum γ₀ (as step 2 of the sequential strategy is, Table 3.1):
             // double γ₀ until it is feasible (Remark 4.3: any robustly stabilising K₀ works).
             let step0 = "baseline K0 (4.20)";
-            let rsf = lmis::robust_state_feedback(
-                step0,
-                &dm.A,
-                &dm.B,
-                &Dw,
-                ctx.unc.as_ref(),
-                &Cx,
-                opts.margin(),
-            )
-            .map_err(ctx.model(step0))?;
-            let opt = ctx.solve(step0, &rsf.problem)?;
-            let g_star = opt.scalar(rsf.gamma).map_err(ctx.model(step0))?;
+            let (rsf, opt, g_star) = min_gamma_state_feedback(&mut ctx, step0, &Dw, &Cx)?;
             let mut g0 = ((1.0 + opts.slack()) * g_star).max(opts.gamma_floor());
             let unc0 = ctx.unc.clone();
             let no_gain = DMatrix::zeros(dm.m(), n);
