@@ -55,9 +55,7 @@
 
 use super::augment::pinv;
 use super::checks::{self, fmt_complex, hstack, rank, vstack, Zeros};
-use super::strategies::{
-    eigs, generator, solve_records, CertificateReport, Ctx, Design, DesignError, DesignReport,
-};
+use super::strategies::{eigs, generator, CertificateReport, Ctx, Design, DesignError};
 use crate::certificate::{HinfNorm, HinfOptions, StateSpace};
 use crate::gains::{CertificateRecord, ControllerGains, Gains, ObserverGains, Provenance, Rows};
 use crate::lmi::{he, BlockMatrix, Expr, LmiError, MatVar, Problem, ScalarVar, Solution};
@@ -1205,25 +1203,7 @@ pub(super) fn design(ctx: &mut Ctx<'_>) -> Result<Design, DesignError> {
         smc: None,
         adaptive: Some(lg),
     };
-    let report = DesignReport {
-        strategy: ctx.strategy.name().into(),
-        plant: ctx.plant.clone(),
-        status: "certified".into(),
-        gamma,
-        gamma_optimal,
-        certificate,
-        solves: solve_records(&ctx.solved),
-        iterations: vec![],
-        lambda: None,
-        eigenvalues,
-        design_time_s: 0.0,
-        notes,
-    };
-    Ok(Design {
-        gains,
-        report,
-        problems: std::mem::take(&mut ctx.solved),
-    })
+    Ok(ctx.certified(gains, gamma, gamma_optimal, certificate, eigenvalues, notes))
 }
 
 #[cfg(test)]

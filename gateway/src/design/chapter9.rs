@@ -13,8 +13,7 @@ use super::augment::Augmented;
 use super::composite::{composite, LoopMatrices};
 use super::nonlinear::{self, Epsilons};
 use super::strategies::{
-    certify_design, eigs, generator, solve_records, Claim, Ctx, Design, DesignError, DesignReport,
-    Strategy,
+    certify_design, eigs, generator, Claim, Ctx, Design, DesignError, Strategy,
 };
 use crate::certificate::StateSpace;
 use crate::gains::{
@@ -460,23 +459,5 @@ pub(super) fn design(ctx: &mut Ctx<'_>) -> Result<Design, DesignError> {
         smc: None,
         adaptive: None,
     };
-    let report = DesignReport {
-        strategy: strategy.name().into(),
-        plant: ctx.plant.clone(),
-        status: "certified".into(),
-        gamma,
-        gamma_optimal,
-        certificate,
-        solves: solve_records(&ctx.solved),
-        iterations: vec![],
-        lambda: None,
-        eigenvalues,
-        design_time_s: 0.0,
-        notes,
-    };
-    Ok(Design {
-        gains,
-        report,
-        problems: std::mem::take(&mut ctx.solved),
-    })
+    Ok(ctx.certified(gains, gamma, gamma_optimal, certificate, eigenvalues, notes))
 }

@@ -1092,8 +1092,7 @@ fn opt_matrix(
 // ---- Design --------------------------------------------------------------------------
 
 use super::strategies::{
-    eigs, generator, solve_records, CertificateReport, Ctx, Design, DesignError, DesignReport,
-    RobustCheck,
+    eigs, generator, CertificateReport, Ctx, Design, DesignError, RobustCheck,
 };
 use crate::certificate::{HinfOptions, StateSpace};
 use crate::gains::{CertificateRecord, ControllerGains, Gains, ObserverGains, Provenance, Rows};
@@ -1538,25 +1537,7 @@ pub(super) fn design(ctx: &mut Ctx<'_>, feedback: Feedback) -> Result<Design, De
         smc: Some(smc),
         adaptive: None,
     };
-    let report = DesignReport {
-        strategy: ctx.strategy.name().into(),
-        plant: ctx.plant.clone(),
-        status: "certified".into(),
-        gamma,
-        gamma_optimal,
-        certificate,
-        solves: solve_records(&ctx.solved),
-        iterations: vec![],
-        lambda: None,
-        eigenvalues,
-        design_time_s: 0.0,
-        notes,
-    };
-    Ok(Design {
-        gains,
-        report,
-        problems: std::mem::take(&mut ctx.solved),
-    })
+    Ok(ctx.certified(gains, gamma, gamma_optimal, certificate, eigenvalues, notes))
 }
 
 /// The eigenvalues of the sliding motion of s = N x ≡ 0 (N B = I): ẋ = (I − BN)A x on

@@ -641,6 +641,40 @@ pub(super) struct Ctx<'a> {
 }
 
 impl Ctx<'_> {
+    /// The certified design of a strategy without Algorithm 4.1's iterations or Λ: its
+    /// report (every solve recorded so far; `design_time_s` is set by [`design_with`]) and
+    /// the problems it solved, taken out of the context.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn certified(
+        &mut self,
+        gains: Gains,
+        gamma: BTreeMap<String, f64>,
+        gamma_optimal: BTreeMap<String, f64>,
+        certificate: CertificateReport,
+        eigenvalues: BTreeMap<String, Vec<[f64; 2]>>,
+        notes: Vec<String>,
+    ) -> Design {
+        let report = DesignReport {
+            strategy: self.strategy.name().into(),
+            plant: self.plant.clone(),
+            status: "certified".into(),
+            gamma,
+            gamma_optimal,
+            certificate,
+            solves: solve_records(&self.solved),
+            iterations: vec![],
+            lambda: None,
+            eigenvalues,
+            design_time_s: 0.0,
+            notes,
+        };
+        Design {
+            gains,
+            report,
+            problems: std::mem::take(&mut self.solved),
+        }
+    }
+
     pub(super) fn model(&self, step: &str) -> impl Fn(LmiError) -> DesignError + '_ {
         let (s, st) = (self.strategy.name().to_string(), step.to_string());
         move |e| DesignError::Model {
