@@ -215,6 +215,40 @@ fn iterative_at_the_gamma_floor_skips_p2_and_solves_p1_once() {
     }
 }
 
+/// The helicopter's sequential step 2 has a degenerate min-Σβ point (λ(Q*) from 5.5e-7 to
+/// 1.2e9). Its regularisation with the cap 10·λ_max(Q*) stopped with a false dual-
+/// infeasibility certificate and the design kept observer gains up to 1.7e12 (fastest pole
+/// −6.4e8); with the tightened cap the regularised observer is usable.
+#[test]
+fn sequential_regularises_the_helicopter_observer_with_a_tightened_cap() {
+    let d = designed("helicopter", Strategy::Sequential);
+    let r = &d.report;
+    assert!(
+        r.notes
+            .iter()
+            .any(|n| n.contains("regularisation stage 1 solved with the cap")),
+        "{:?}",
+        r.notes
+    );
+    let l = d
+        .gains
+        .observer
+        .L
+        .0
+        .iter()
+        .flatten()
+        .fold(0.0f64, |a, v| a.max(v.abs()));
+    assert!(l < 1e4, "max |L| = {l:e}");
+    let steps: Vec<&str> = d.problems.iter().map(|p| p.step.as_str()).collect();
+    assert!(
+        steps
+            .iter()
+            .any(|s| s.starts_with("step 2") && s.ends_with("(regularised, stage 2)")),
+        "{steps:?}"
+    );
+    assert!(r.certificate.hurwitz);
+}
+
 #[test]
 fn iterative_confines_the_asuio_poles_to_the_observer_region() {
     // observer_region applies to P1's (Q, X, Y) (Lemma 1.3 on QN_o); P2 does not see it,

@@ -770,47 +770,66 @@ impl Ctx<'_> {
         let g_opt = opt.scalar(gamma).map_err(self.model(step))?.max(1e-300);
         let slack = (target / g_opt - 1.0).max(1e-9);
         let v_star = opt.matrix(lyap).map_err(self.model(step))?;
-        let cap = 10.0 * v_star.symmetric_eigenvalues().max().max(1.0);
+        let cap0 = 10.0 * v_star.symmetric_eigenvalues().max().max(1.0);
         let k = lyap.rows();
-        let mut capped = problem.clone();
-        capped
-            .add_positive_semidefinite(
-                "V ⪯ cap·I",
-                crate::lmi::FAMILY_REGULARISATION,
-                Expr::from(DMatrix::identity(k, k) * cap) - lyap.expr(),
-            )
-            .map_err(self.model(step))?;
+        let strategy = self.strategy.name().to_string();
         let fail = |e: SolveError| DesignError::Solve {
-            strategy: self.strategy.name().into(),
+            strategy: strategy.clone(),
             step: format!("{step} (regularised)"),
             cause: Box::new(e),
         };
-        let reg = match regularise(
-            &capped,
-            opt,
-            gamma,
-            slack,
-            Regulariser::MaximiseMinEigenvalue(lyap),
-            &self.settings,
-        ) {
-            Ok(r) if usable_stage(&r.solution) => r,
-            Ok(r) => {
-                self.notes.push(format!(
-                    "{step}: regularisation stage 1 returned {:?} with a constraint violated (min slack {:.3e}); using the min-γ solution",
+        // A degenerate min-γ point can have V* with a condition number near 1e15 (the
+        // helicopter's sequential step 2: λ(Q*) from 5.5e-7 to 1.2e9). The cap 10·λ_max(V*)
+        // then leaves stage 1 too badly scaled for the solver, which stopped after one
+        // iteration with a false dual-infeasibility certificate, and the design kept the
+        // min-γ point (observer gains up to 1.7e12). The cap is a bound on how far V may
+        // inflate, not part of the design, so stage 1 is retried with it 100× tighter, up
+        // to CAP_RETRIES times (cvxpy on that problem: cap 1e8 solves, max |L| 6.1e3).
+        const CAP_RETRIES: i32 = 3;
+        let mut attempt = 0;
+        let (capped, reg) = loop {
+            let cap = cap0 / 100f64.powi(attempt);
+            let mut capped = problem.clone();
+            capped
+                .add_positive_semidefinite(
+                    "V ⪯ cap·I",
+                    crate::lmi::FAMILY_REGULARISATION,
+                    Expr::from(DMatrix::identity(k, k) * cap) - lyap.expr(),
+                )
+                .map_err(self.model(step))?;
+            let why = match regularise(
+                &capped,
+                opt,
+                gamma,
+                slack,
+                Regulariser::MaximiseMinEigenvalue(lyap),
+                &self.settings,
+            ) {
+                Ok(r) if usable_stage(&r.solution) => {
+                    if attempt > 0 {
+                        self.notes.push(format!(
+                            "{step}: regularisation stage 1 solved with the cap V ⪯ {cap:.3e}·I (10·λ_max(V*) = {cap0:.3e} failed)"
+                        ));
+                    }
+                    break (capped, r);
+                }
+                Ok(r) => format!(
+                    "regularisation stage 1 returned {:?} with a constraint violated (min slack {:.3e})",
                     r.solution.quality,
                     r.solution.min_slack()
-                ));
-                return Ok(opt.clone());
-            }
-            // The min-γ point itself is a design (the certificate judges it); the
-            // regularisation only improves conditioning.
-            Err(e @ SolveError::Model { .. }) => return Err(fail(e)),
-            Err(e) => {
+                ),
+                // The min-γ point itself is a design (the certificate judges it); the
+                // regularisation only improves conditioning.
+                Err(e @ SolveError::Model { .. }) => return Err(fail(e)),
+                Err(e) => format!("regularisation failed ({e})"),
+            };
+            if attempt == CAP_RETRIES {
                 self.notes.push(format!(
-                    "{step}: regularisation failed ({e}); using the min-γ solution"
+                    "{step}: {why} with the cap V ⪯ {cap:.3e}·I and {CAP_RETRIES} tighter ones; using the min-γ solution"
                 ));
                 return Ok(opt.clone());
             }
+            attempt += 1;
         };
         self.record(
             &format!("{step} (regularised, stage 1)"),
