@@ -39,9 +39,30 @@ pub(crate) fn python() -> PathBuf {
     p
 }
 
-/// A fresh scratch directory.
+/// A fresh scratch directory, `$TMPDIR/ftc-test-<pid>-<name>`. It stays after the test
+/// (to inspect a failure); the ones of earlier runs of the same test whose process is gone
+/// are removed here, so repeated runs do not fill the disk (a day of runs had left ~10 GB
+/// of recordings and logs).
 pub(crate) fn scratch(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ftc-test-{}-{name}", std::process::id()));
+    let tmp = std::env::temp_dir();
+    let suffix = format!("-{name}");
+    if let Ok(entries) = std::fs::read_dir(&tmp) {
+        for e in entries.flatten() {
+            let f = e.file_name();
+            let Some(pid) = f
+                .to_str()
+                .and_then(|f| f.strip_prefix("ftc-test-"))
+                .and_then(|f| f.strip_suffix(&suffix))
+                .and_then(|p| p.parse::<u32>().ok())
+            else {
+                continue;
+            };
+            if pid != std::process::id() && !Path::new(&format!("/proc/{pid}")).exists() {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+    let dir = tmp.join(format!("ftc-test-{}{suffix}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).expect("create scratch dir");
     dir
