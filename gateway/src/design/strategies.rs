@@ -514,53 +514,34 @@ fn controller_after_regularised_p1(
     }
     let p2 = lmis::iterative_controller_step(d, &Q, &X, &Y, b).map_err(ctx.model(&s2))?;
     ctx.export(&s2, &p2.problem);
-    match p2.problem.solve(&ctx.settings) {
-        Ok(sol2) => {
-            ctx.record(&s2, &p2.problem, &sol2);
-            let g = sol2.scalar(p2.gamma).map_err(ctx.model(&s2))?;
-            if g <= g_prev {
-                let Pj = sol2.matrix(p2.P).map_err(ctx.model(&s2))?;
-                let Mj = sol2.matrix(p2.M).map_err(ctx.model(&s2))?;
-                let Pinv = Pj
-                    .try_inverse()
-                    .ok_or_else(|| ctx.model(&s2)(LmiError::Invalid("P singular".into())))?;
-                notes.push(format!(
-                    "observer from P1 of iteration {j} regularised (Σβ ≤ (1 + slack)·Σβ*, then max λ_min(Q), min ‖X‖ + ‖Y‖); its P2 gives γ = {g:.6} (≤ γ⁽ʲ⁻¹⁾ = {g_prev:.6})"
-                ));
-                return Ok((d.K_known + Mj * Pinv, g, (Q, X, Y)));
-            }
-            kept(
-                format!("returned γ = {g:.6} > γ⁽ʲ⁻¹⁾ ({})", sol2.info.status),
-                notes,
-            );
-        }
-        Err(
-            e @ (SolveError::NumericalInaccuracy { .. }
-            | SolveError::IterationLimit { .. }
-            | SolveError::Infeasible { .. }),
-        ) => kept(format!("failed ({e})"), notes),
-        Err(e) => {
-            return Err(DesignError::Solve {
-                strategy: ctx.strategy.name().into(),
-                step: s2,
-                cause: Box::new(e),
-            })
-        }
+    let keeps = format!(
+        "kept K_known of iteration {} with γ = {g_prev:.6} ((4.31) holds there at M = 0)",
+        j.saturating_sub(1)
+    );
+    if let Some((g, Pj, Mj)) = solve_p2(ctx, notes, &p2, &s2, &s2, &keeps, g_prev)? {
+        let Pinv = Pj
+            .try_inverse()
+            .ok_or_else(|| ctx.model(&s2)(LmiError::Invalid("P singular".into())))?;
+        notes.push(format!(
+            "observer from P1 of iteration {j} regularised (Σβ ≤ (1 + slack)·Σβ*, then max λ_min(Q), min ‖X‖ + ‖Y‖); its P2 gives γ = {g:.6} (≤ γ⁽ʲ⁻¹⁾ = {g_prev:.6})"
+        ));
+        return Ok((d.K_known + Mj * Pinv, g, (Q, X, Y)));
     }
     Ok((d.K_known.clone(), g_prev, (Q, X, Y)))
 }
 
-/// P2 of iteration `j` on the min-Σβ path: `(γ⁽ʲ⁾, P⁽ʲ⁾, M⁽ʲ⁾)` if accepted. Prop. 2:
+/// Solve P2 (recorded as step `s2`): `(γ⁽ʲ⁾, P⁽ʲ⁾, M⁽ʲ⁾)` if accepted. Prop. 2:
 /// (M = 0, P⁽ʲ⁻¹⁾, γ⁽ʲ⁻¹⁾) is feasible for P2, so γ⁽ʲ⁾ ≤ γ⁽ʲ⁻¹⁾. A solver that stalls (γ
-/// tiny against β ~ 1e5 is badly scaled) may return a worse point or fail; then `None`
-/// (with a note): the previous iterate is kept and the loop stops.
+/// tiny against β ~ 1e5 is badly scaled) may return a worse point or fail; then `None`,
+/// with a note "`what` returned … / failed …; `keeps`" saying what the caller keeps.
 #[allow(clippy::type_complexity)]
 fn solve_p2(
     ctx: &mut Ctx<'_>,
     notes: &mut Vec<String>,
     p2: &lmis::IterativeControllerStep,
     s2: &str,
-    j: usize,
+    what: &str,
+    keeps: &str,
     g_prev: f64,
 ) -> Result<Option<(f64, DMatrix<f64>, DMatrix<f64>)>, DesignError> {
     match p2.problem.solve(&ctx.settings) {
@@ -572,7 +553,10 @@ fn solve_p2(
                 let Mj = sol2.matrix(p2.M).map_err(ctx.model(s2))?;
                 Ok(Some((g, Pj, Mj)))
             } else {
-                notes.push(format!("P2 of iteration {j} returned γ = {g:.6} > γ⁽ʲ⁻¹⁾ = {g_prev:.6} ({}); kept the previous iterate (Prop. 2)", sol2.info.status));
+                notes.push(format!(
+                    "{what} returned γ = {g:.6} > γ⁽ʲ⁻¹⁾ = {g_prev:.6} ({}); {keeps}",
+                    sol2.info.status
+                ));
                 Ok(None)
             }
         }
@@ -581,9 +565,7 @@ fn solve_p2(
             | SolveError::IterationLimit { .. }
             | SolveError::Infeasible { .. }),
         ) => {
-            notes.push(format!(
-                "P2 of iteration {j} failed ({e}); kept the previous iterate (Prop. 2)"
-            ));
+            notes.push(format!("{what} failed ({e}); {keeps}"));
             Ok(None)
         }
         Err(e) => Err(DesignError::Solve {
@@ -1636,7 +1618,7 @@ pub fn design_with(
                     &P0,
                     g0,
                 )? {
-                    baseline = Some((K0, P0, g0, Some(first_p1)));
+                    baseline = Some((K0, P0, g0, first_p1));
                     break;
                 }
                 if joint.is_some() {
@@ -1693,12 +1675,13 @@ pub fn design_with(
                     }
                 }
             }
-            let (K0, P0, g0, mut first_p1) = baseline.ok_or_else(|| {
+            let (K0, P0, g0, first_p1) = baseline.ok_or_else(|| {
                 ctx.unsupported(format!(
                     "P1 (4.31) stayed infeasible up to γ₀ = {:.4e} with a baseline of (4.20) satisfying the P1 observer sub-block",
                     g0 / 2.0
                 ))
             })?;
+            let mut first_p1 = Some(first_p1);
             let ctrl = Controller {
                 K: K0,
                 P: P0,
@@ -1768,7 +1751,15 @@ pub fn design_with(
                     None
                 } else {
                     ctx.export(&s2, &p2.problem);
-                    solve_p2(&mut ctx, &mut notes, &p2, &s2, j, g_prev)?
+                    solve_p2(
+                        &mut ctx,
+                        &mut notes,
+                        &p2,
+                        &s2,
+                        &format!("P2 of iteration {j}"),
+                        "kept the previous iterate (Prop. 2)",
+                        g_prev,
+                    )?
                 };
                 let Some((g, Pj, Mj)) = accepted else {
                     iterations.push(IterationRecord {
